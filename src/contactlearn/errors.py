@@ -1,0 +1,23 @@
+"""Domain errors. Only the CLI catches them and turns them into exit codes."""
+
+from __future__ import annotations
+
+
+class ContactLearnError(Exception):
+    """Base class of every error contactlearn raises on bad input or a failed stage."""
+
+
+class DemoFormatError(ContactLearnError):
+    """A demonstration file or array does not have the expected content."""
+
+
+class ModelFormatError(ContactLearnError):
+    """A task-model file is of another format, a newer version, or has a bad field."""
+
+
+class FitError(ContactLearnError):
+    """Segmentation or constraint fitting cannot proceed (too few frames, unknown type, ...)."""
+
+
+class BagFormatError(ContactLearnError):
+    """A recording lacks the topics or frames asked for, or cannot be read."""
