@@ -29,7 +29,7 @@ def test_pose_vector_round_trip(x):
 @settings(max_examples=50, deadline=None)
 @given(vec3, vec3)
 def test_exp_log_round_trip(v, w):
-    twist = np.concatenate([v, 1.5 * w]  # |w| < pi, where log is unique)
+    twist = np.concatenate([v, 1.5 * w])  # |w| < pi, where log is unique
     assert np.allclose(g.log_pose(g.exp_twist(twist)), twist, atol=1e-8)
 
 
