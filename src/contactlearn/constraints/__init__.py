@@ -1,0 +1,35 @@
+"""The constraint library and its registry."""
+
+from __future__ import annotations
+
+from ..errors import FitError
+from .base import Constraint, Param, Params
+from .types import Free, Hinge, LineOnPlane, Point, Radius
+
+CONSTRAINT_TYPES: dict[str, type[Constraint]] = {
+    cls.type: cls for cls in (Free, Radius, Point, LineOnPlane, Hinge)
+}
+
+
+def get_constraint(name: str) -> type[Constraint]:
+    """The constraint class registered as ``name``; FitError listing the known types if none."""
+    try:
+        return CONSTRAINT_TYPES[name]
+    except KeyError:
+        known = ", ".join(CONSTRAINT_TYPES)
+        msg = f"unknown constraint type {name!r}: expected one of {known}"
+        raise FitError(msg) from None
+
+
+__all__ = [
+    "CONSTRAINT_TYPES",
+    "Constraint",
+    "Free",
+    "Hinge",
+    "LineOnPlane",
+    "Param",
+    "Params",
+    "Point",
+    "Radius",
+    "get_constraint",
+]

@@ -1,0 +1,226 @@
+"""The constraint interface and the machinery every constraint type shares.
+
+A holonomic constraint ``h(x, theta) = 0`` ties the object pose ``x = (R, p)`` (object in base:
+rotation R, origin p [m]) to geometric parameters ``theta``. A type defines only:
+
+- ``params``: its parameter layout (name, size, frame, whether unit-norm);
+- ``h(theta, R, p)``: the constraint rows, in CasADi symbols (SX), one call per frame;
+- ``regularization(theta)``: beta(theta), a scalar added N times to the fit cost;
+- ``initial_guess(poses, keypoints)``: a closed-form start for the solver.
+
+Everything else — numeric residuals over many frames (vectorized with ``Function.map``),
+Jacobians with respect to a spatial twist or to the paper's xyz+Euler vector, parameter
+(un)flattening — is derived here, once, for all types.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import cache
+from typing import ClassVar, Literal
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import FitError
+
+Array = NDArray[np.float64]
+Params = dict[str, Array]
+Frame = Literal["base", "object", "scalar"]
+
+
+@dataclass(frozen=True)
+class Param:
+    """One geometric parameter of a constraint type.
+
+    ``frame`` says where a point or direction lives: ``"base"`` (world), ``"object"`` (fixed in
+    the object frame) or ``"scalar"`` (a length such as a radius or a plane offset) [m].
+    """
+
+    name: str
+    size: int
+    frame: Frame
+    unit_norm: bool = False
+
+
+class Constraint(ABC):
+    """A constraint type. Subclasses are stateless: parameters are passed in."""
+
+    type: ClassVar[str]
+    params: ClassVar[tuple[Param, ...]] = ()
+    n_rows: ClassVar[int] = 0
+    #: False when h depends on the object position only (then only forces load it).
+    uses_orientation: ClassVar[bool] = True
+    #: Number of independent directions the constraint removes (the rank of its Jacobian).
+    dof_removed: ClassVar[int] = 0
+
+    @staticmethod
+    @abstractmethod
+    def h(theta: dict[str, ca.SX], R: ca.SX, p: ca.SX) -> ca.SX:
+        """Constraint rows (n_rows, 1) for one frame: R (3, 3), p (3, 1) object in base [m]."""
+
+    @staticmethod
+    def regularization(theta: dict[str, ca.SX]) -> ca.SX:
+        """beta(theta): a scalar [m^2] that the fit adds N times to its cost."""
+        return ca.SX(0)
+
+    @classmethod
+    @abstractmethod
+    def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
+        """Closed-form start: poses (N, 4, 4) object in base [m]; keypoints (K, 3) object frame."""
+
+    # --- derived, shared by all types -------------------------------------------------------
+
+    @classmethod
+    def n_params(cls) -> int:
+        return sum(param.size for param in cls.params)
+
+    @classmethod
+    def flatten(cls, params: Params) -> Array:
+        """Parameter dict -> (n_params,) vector in the order of ``params``."""
+        missing = [p.name for p in cls.params if p.name not in params]
+        if missing:
+            msg = f"constraint '{cls.type}': missing parameter(s) {', '.join(missing)}"
+            raise FitError(msg)
+        parts = [np.asarray(params[p.name], dtype=np.float64).reshape(p.size) for p in cls.params]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    @classmethod
+    def unflatten(cls, vector: ArrayLike) -> Params:
+        """(n_params,) vector -> parameter dict; scalars come back as 0-d arrays."""
+        vector = np.asarray(vector, dtype=np.float64).reshape(-1)
+        out: Params = {}
+        start = 0
+        for param in cls.params:
+            chunk = vector[start : start + param.size].copy()
+            out[param.name] = chunk.reshape(()) if param.size == 1 else chunk
+            start += param.size
+        return out
+
+    @classmethod
+    def symbolic_params(cls, vector: ca.SX) -> dict[str, ca.SX]:
+        """Split a symbolic (n_params, 1) vector into named parameter symbols."""
+        out: dict[str, ca.SX] = {}
+        start = 0
+        for param in cls.params:
+            out[param.name] = vector[start : start + param.size]
+            start += param.size
+        return out
+
+    @classmethod
+    def residual_function(cls) -> ca.Function:
+        """CasADi Function ``(theta (n_params,), pose (12,)) -> h (n_rows,)`` for one frame.
+
+        ``pose`` is ``[R.flatten(order="F"), p]``: see :func:`pose_columns`.
+        """
+        return _residual_function(cls)
+
+    @classmethod
+    def residuals(cls, params: Params, poses: ArrayLike) -> Array:
+        """Constraint rows for many frames: poses (N, 4, 4) object in base -> (N, n_rows) [m]."""
+        columns = pose_columns(poses)
+        if cls.n_rows == 0:
+            return np.zeros((columns.shape[1], 0))
+        fun = cls.residual_function().map(columns.shape[1])
+        return np.asarray(fun(cls.flatten(params), columns)).T
+
+    @classmethod
+    def jacobian_function(cls, kind: Literal["twist", "euler"] = "twist") -> ca.Function:
+        """CasADi Function ``(theta, pose (12,)) -> J (n_rows, 6)``.
+
+        ``kind="twist"``: derivative with respect to a spatial twist ``[v, w]`` at the object
+        origin, base axes (see :func:`contactlearn.geometry.apply_spatial_twist`), so ``J.T @ lam``
+        is a wrench [N, N m] at the object origin in base axes. ``kind="euler"``: derivative with
+        respect to the paper's pose vector ``[x, y, z, rx, ry, rz]`` (extrinsic XYZ Euler), whose
+        last three generalized forces are not torques. For position-only types the angular
+        columns are zero.
+        """
+        return _jacobian_function(cls, kind)
+
+    @classmethod
+    def jacobian(
+        cls, params: Params, pose: ArrayLike, kind: Literal["twist", "euler"] = "twist"
+    ) -> Array:
+        """Jacobian (n_rows, 6) at one pose (4, 4) object in base; see :meth:`jacobian_function`."""
+        columns = pose_columns(np.asarray(pose)[None])[:, 0]
+        return np.asarray(cls.jacobian_function(kind)(cls.flatten(params), columns)).reshape(
+            cls.n_rows, 6
+        )
+
+
+def pose_columns(poses: ArrayLike) -> Array:
+    """Poses (N, 4, 4) -> (12, N) columns ``[R.flatten(order="F"), p]`` for the CasADi maps."""
+    poses = np.asarray(poses, dtype=np.float64)
+    R_colmajor = np.swapaxes(poses[:, :3, :3], 1, 2).reshape(len(poses), 9)
+    return np.concatenate([R_colmajor, poses[:, :3, 3]], axis=1).T
+
+
+def split_pose_symbol(pose: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """(12, 1) pose symbol -> R (3, 3), p (3, 1); the inverse of :func:`pose_columns`."""
+    return ca.reshape(pose[:9], 3, 3), pose[9:12]
+
+
+def skew_symbol(w: ca.SX) -> ca.SX:
+    return ca.vertcat(
+        ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0)
+    )
+
+
+def euler_xyz_symbol(angles: ca.SX) -> ca.SX:
+    """Rotation matrix of extrinsic XYZ Euler angles (3,) [rad]: Rz(c) Ry(b) Rx(a)."""
+    a, b, c = angles[0], angles[1], angles[2]
+    Rx = ca.vertcat(
+        ca.horzcat(1, 0, 0), ca.horzcat(0, ca.cos(a), -ca.sin(a)), ca.horzcat(0, ca.sin(a), ca.cos(a))
+    )
+    Ry = ca.vertcat(
+        ca.horzcat(ca.cos(b), 0, ca.sin(b)), ca.horzcat(0, 1, 0), ca.horzcat(-ca.sin(b), 0, ca.cos(b))
+    )
+    Rz = ca.vertcat(
+        ca.horzcat(ca.cos(c), -ca.sin(c), 0), ca.horzcat(ca.sin(c), ca.cos(c), 0), ca.horzcat(0, 0, 1)
+    )
+    return Rz @ Ry @ Rx
+
+
+@cache
+def _residual_function(cls: type[Constraint]) -> ca.Function:
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    R, p = split_pose_symbol(pose)
+    rows = cls.h(cls.symbolic_params(theta), R, p) if cls.n_rows else ca.SX(0, 1)
+    return ca.Function(f"h_{cls.type}", [theta, pose], [rows], ["theta", "pose"], ["h"])
+
+
+@cache
+def _jacobian_function(cls: type[Constraint], kind: str) -> ca.Function:
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    R, p = split_pose_symbol(pose)
+    params = cls.symbolic_params(theta)
+    if cls.n_rows == 0:
+        J = ca.SX(0, 6)
+    elif kind == "twist":
+        xi = ca.SX.sym("xi", 6)
+        moved = cls.h(params, (ca.SX.eye(3) + skew_symbol(xi[3:])) @ R, p + xi[:3])
+        J = ca.substitute(ca.jacobian(moved, xi), xi, ca.SX.zeros(6))
+    elif kind == "euler":
+        # Differentiate through R(euler) at the current angles, recovered from R numerically.
+        x = ca.SX.sym("x", 6)
+        J_x = ca.jacobian(cls.h(params, euler_xyz_symbol(x[3:]), x[:3]), x)
+        euler = _euler_from_matrix_symbol(R)
+        J = ca.substitute(J_x, x, ca.vertcat(p, euler))
+    else:
+        msg = f"jacobian kind: expected 'twist' or 'euler', got {kind!r}"
+        raise ValueError(msg)
+    if not cls.uses_orientation:
+        J = ca.horzcat(J[:, :3], ca.SX.zeros(cls.n_rows, 3))
+    return ca.Function(f"J_{kind}_{cls.type}", [theta, pose], [J], ["theta", "pose"], ["J"])
+
+
+def _euler_from_matrix_symbol(R: ca.SX) -> ca.SX:
+    """Extrinsic XYZ angles of R = Rz(c) Ry(b) Rx(a), away from the gimbal lock |b| = pi/2."""
+    a = ca.atan2(R[2, 1], R[2, 2])
+    b = ca.asin(-ca.fmin(ca.fmax(R[2, 0], -1), 1))
+    c = ca.atan2(R[1, 0], R[0, 0])
+    return ca.vertcat(a, b, c)
