@@ -1,0 +1,125 @@
+"""The ``contactlearn`` command: argument parsing, progress and exit codes — no algorithms.
+
+Exit status: 0 on success, 1 with a one-line ``error: ...`` on bad input (any
+:class:`~contactlearn.errors.ContactLearnError`), 2 on bad usage (argparse).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from .errors import ContactLearnError
+
+Command = Callable[[argparse.Namespace], None]
+
+
+# --- fit / segment ---------------------------------------------------------------------------
+
+
+def _add_fit(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fit", help="learn a task model from demonstrations")
+    p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration CSV or NPZ files")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL.json")
+    p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
+    p.add_argument("--constraints", default="auto", help="'auto' or types, e.g. free,radius")
+    p.add_argument("--known", action="append", default=[], metavar="I.PARAM=VALUE")
+    p.add_argument("--use-labels", action="store_true", help="segment by the files' labels")
+    p.add_argument("--plot", metavar="DIR", help="draw segmentation and fitted geometry")
+    p.set_defaults(run=_run_fit)
+
+
+def _run_fit(args: argparse.Namespace) -> None:
+    msg = "fit: not implemented yet"
+    raise ContactLearnError(msg)
+
+
+def _add_segment(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("segment", help="segment one demonstration into contact modes")
+    p.add_argument("demo", metavar="DEMO")
+    p.add_argument("-o", "--output", required=True, metavar="LABELS.csv")
+    p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
+    p.add_argument("--plot", metavar="FILE", help="draw the segmentation (PNG)")
+    p.set_defaults(run=_run_segment)
+
+
+def _run_segment(args: argparse.Namespace) -> None:
+    msg = "segment: not implemented yet"
+    raise ContactLearnError(msg)
+
+
+# --- replay ----------------------------------------------------------------------------------
+
+
+def _add_replay(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="run the contact monitor over a recorded bag")
+    p.add_argument("bag", metavar="BAG")
+    p.add_argument("-m", "--model", required=True, metavar="MODEL.json")
+    p.add_argument("--object-to-tcp", required=True, metavar="FILE.json[:KEY]")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+    p.add_argument("--plot", metavar="FILE", help="forces and residuals over time (PNG)")
+    p.set_defaults(run=_run_replay)
+
+
+def _run_replay(args: argparse.Namespace) -> None:
+    msg = "replay: not implemented yet"
+    raise ContactLearnError(msg)
+
+
+# --- demo ------------------------------------------------------------------------------------
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the built-in default, end to end, in simulation")
+    p.add_argument("--task", choices=["cable", "rake"], default="cable")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", default="out", metavar="DIR")
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> None:
+    msg = "demo: not implemented yet"
+    raise ContactLearnError(msg)
+
+
+# --- bench -----------------------------------------------------------------------------------
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="time the offline and online stages")
+    p.add_argument("--json", action="store_true", help="print machine-readable results")
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> None:
+    msg = "bench: not implemented yet"
+    raise ContactLearnError(msg)
+
+
+# --- entry point -----------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="contactlearn", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_fit, _add_segment, _add_replay, _add_demo, _add_bench):
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except ContactLearnError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
