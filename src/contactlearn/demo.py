@@ -1,0 +1,206 @@
+"""Demonstrations: keypoint trajectories of a person showing the task, and their file formats.
+
+CSV (the format of the shared real data): header ``t[,label],kp0_x,kp0_y,kp0_z[,kp1_x,...]``,
+one row per camera frame, metres and seconds in the robot base frame, strictly increasing ``t``.
+NPZ: arrays ``t`` (N,), ``keypoints`` (N, K, 3) and optionally ``labels`` (N,).
+A ``label`` column is kept as a reference only; segmentation never reads it unless asked.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import DemoFormatError
+from .model import write_text_atomic
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One recorded demonstration.
+
+    Attributes
+    ----------
+    t : (N,) ndarray [s], strictly increasing
+    keypoints : (N, K, 3) ndarray [m], base frame
+    labels : (N,) int ndarray or None
+        Reference contact-mode labels stored with the file (0 = free space, then 1, 2, ...).
+    source : str
+        Where it came from (file path), used in messages.
+    """
+
+    t: NDArray[np.float64]
+    keypoints: NDArray[np.float64]
+    labels: NDArray[np.int64] | None = None
+    source: str = "<array>"
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.t)
+
+    @property
+    def n_keypoints(self) -> int:
+        return self.keypoints.shape[1]
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike[str]) -> Demonstration:
+        path = Path(path)
+        text = _read_text(path)
+        rows = list(csv.reader(io.StringIO(text)))
+        if not rows or not any(cell.strip() for cell in rows[0]):
+            msg = f"{path}: empty file, expected a header 't,label,kp0_x,kp0_y,kp0_z,...'"
+            raise DemoFormatError(msg)
+        header = [cell.strip() for cell in rows[0]]
+        has_label, n_keypoints = _check_header(path, header)
+        body = [row for row in rows[1:] if row]
+        if not body:
+            msg = f"{path}: no data rows after the header"
+            raise DemoFormatError(msg)
+        values = _parse_rows(path, header, body)
+        start = 2 if has_label else 1
+        labels = None
+        if has_label:
+            labels = _labels(path, values[:, 1])
+        keypoints = values[:, start:].reshape(len(body), n_keypoints, 3)
+        return cls(values[:, 0], keypoints, labels, str(path))
+
+    @classmethod
+    def from_npz(cls, path: str | os.PathLike[str]) -> Demonstration:
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+        except (OSError, ValueError, zipfile.BadZipFile) as error:
+            msg = f"{path}: cannot read NPZ demonstration ({error})"
+            raise DemoFormatError(msg) from None
+        for key in ("t", "keypoints"):
+            if key not in arrays:
+                msg = f"{path}: missing array '{key}' (has {', '.join(arrays) or 'none'})"
+                raise DemoFormatError(msg)
+        extra = set(arrays) - {"t", "keypoints", "labels"}
+        if extra:
+            msg = f"{path}: unexpected array(s) {', '.join(sorted(extra))}"
+            raise DemoFormatError(msg)
+        labels = arrays.get("labels")
+        return cls(
+            np.asarray(arrays["t"], dtype=np.float64),
+            np.asarray(arrays["keypoints"], dtype=np.float64),
+            None if labels is None else _labels(path, labels),
+            str(path),
+        )
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        """Write in the CSV format above (atomically), 1 µm / 0.1 ms resolution."""
+        names = [f"kp{k}_{axis}" for k in range(self.n_keypoints) for axis in "xyz"]
+        header = ["t", *(["label"] if self.labels is not None else []), *names]
+        lines = [",".join(header)]
+        flat = self.keypoints.reshape(self.n_frames, -1)
+        for i in range(self.n_frames):
+            label = [str(int(self.labels[i]))] if self.labels is not None else []
+            lines.append(",".join([f"{self.t[i]:.4f}", *label, *(f"{v:.6f}" for v in flat[i])]))
+        write_text_atomic(Path(path), "\n".join(lines) + "\n")
+
+
+def load_demo(path: str | os.PathLike[str]) -> Demonstration:
+    """Load a demonstration by its suffix: ``.csv`` or ``.npz``."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".csv":
+        return Demonstration.from_csv(path)
+    if suffix == ".npz":
+        return Demonstration.from_npz(path)
+    msg = f"{path}: unknown demonstration format '{suffix}', expected .csv or .npz"
+    raise DemoFormatError(msg)
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError as error:
+        msg = f"{path}: cannot read ({error.strerror})"
+        raise DemoFormatError(msg) from None
+    except UnicodeDecodeError:
+        msg = f"{path}: not a text CSV file"
+        raise DemoFormatError(msg) from None
+
+
+def _check_header(path: Path, header: list[str]) -> tuple[bool, int]:
+    if header[0] != "t":
+        msg = f"{path}: column 1 is '{header[0]}', expected 't'"
+        raise DemoFormatError(msg)
+    has_label = len(header) > 1 and header[1] == "label"
+    coords = header[2 if has_label else 1 :]
+    n_keypoints = len(coords) // 3
+    expected = [f"kp{k}_{axis}" for k in range(max(n_keypoints, 1)) for axis in "xyz"]
+    if coords != expected:
+        mismatch = next(
+            (i for i, (a, b) in enumerate(zip(coords, expected, strict=False)) if a != b),
+            min(len(coords), len(expected)),
+        )
+        got = coords[mismatch] if mismatch < len(coords) else "end of header"
+        want = expected[mismatch] if mismatch < len(expected) else "end of header"
+        msg = f"{path}: header column '{got}', expected '{want}' (kpI_x, kpI_y, kpI_z per keypoint)"
+        raise DemoFormatError(msg)
+    return has_label, n_keypoints
+
+
+def _parse_rows(path: Path, header: list[str], body: list[list[str]]) -> NDArray[np.float64]:
+    values = np.empty((len(body), len(header)))
+    for i, row in enumerate(body):
+        if len(row) != len(header):
+            msg = f"{path}: row {i + 2} has {len(row)} fields, expected {len(header)}"
+            raise DemoFormatError(msg)
+        try:
+            values[i] = [float(cell) for cell in row]
+        except ValueError:
+            msg = f"{path}: row {i + 2}: expected numbers, got {','.join(row)[:60]!r}"
+            raise DemoFormatError(msg) from None
+    bad = np.argwhere(~np.isfinite(values))
+    if len(bad):
+        row, col = bad[0]
+        msg = f"{path}: row {row + 2}, field '{header[col]}': expected a finite number, got NaN/Inf"
+        raise DemoFormatError(msg)
+    return values
+
+
+def _labels(path: Path | str, raw: NDArray) -> NDArray[np.int64]:
+    raw = np.asarray(raw, dtype=np.float64)
+    if np.any(raw != np.round(raw)) or np.any(raw < 0):
+        msg = f"{path}: field 'label': expected non-negative integers"
+        raise DemoFormatError(msg)
+    return raw.astype(np.int64)
+
+
+def _validate(demo: Demonstration) -> None:
+    src = demo.source
+    t, keypoints = demo.t, demo.keypoints
+    if t.ndim != 1 or len(t) < 2:
+        msg = f"{src}: field 't': expected shape (N,) with N >= 2, got {t.shape}"
+        raise DemoFormatError(msg)
+    if keypoints.ndim != 3 or keypoints.shape[0] != len(t) or keypoints.shape[2] != 3:
+        msg = f"{src}: field 'keypoints': expected shape ({len(t)}, K, 3), got {keypoints.shape}"
+        raise DemoFormatError(msg)
+    if keypoints.shape[1] == 2:
+        msg = f"{src}: field 'keypoints': 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
+        raise DemoFormatError(msg)
+    for name, values in (("t", t), ("keypoints", keypoints)):
+        if not np.all(np.isfinite(values)):
+            msg = f"{src}: field '{name}': expected finite numbers, got NaN/Inf"
+            raise DemoFormatError(msg)
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        msg = f"{src}: field 't': expected strictly increasing times, t[{i + 1}]={t[i + 1]} after {t[i]}"
+        raise DemoFormatError(msg)
+    if demo.labels is not None and demo.labels.shape != t.shape:
+        msg = f"{src}: field 'labels': expected shape {t.shape}, got {demo.labels.shape}"
+        raise DemoFormatError(msg)

@@ -1,0 +1,133 @@
+"""Keypoints -> object poses.
+
+One keypoint gives a position (identity orientation); three or more rigid keypoints give an SE(3)
+pose by Kabsch against a reference keypoint set, with the object origin at the keypoints' mean.
+Frames whose keypoints deviate from the rigid fit by more than ``max_deviation`` are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import DemoFormatError
+from .geometry import kabsch, poses_from_positions
+
+PoseKind = Literal["position", "pose"]
+
+#: How many evenly spaced frames are tried as the reference keypoint set, scored on how many
+#: of (at most) ``_SCORING_FRAMES`` evenly spaced frames they keep.
+_REFERENCE_CANDIDATES = 60
+_SCORING_FRAMES = 120
+
+
+@dataclass(frozen=True)
+class KeypointPoses:
+    """Object poses recovered from keypoints.
+
+    Attributes
+    ----------
+    poses : (M, 4, 4) ndarray
+        Object pose in the base frame [m] of each kept frame.
+    kept : (N,) bool ndarray
+        Which input frames were kept (M of them).
+    reference : (K, 3) ndarray [m]
+        Keypoints in the object frame (centred at their mean).
+    deviation : (N,) ndarray [m]
+        Largest distance of a keypoint from its rigid fit, per input frame (0 for K = 1).
+    pose_kind : "position" or "pose"
+    """
+
+    poses: NDArray[np.float64]
+    kept: NDArray[np.bool_]
+    reference: NDArray[np.float64]
+    deviation: NDArray[np.float64]
+    pose_kind: PoseKind
+
+    @property
+    def n_dropped(self) -> int:
+        return int(np.count_nonzero(~self.kept))
+
+
+def poses_from_keypoints(
+    keypoints: ArrayLike, *, max_deviation: float = 0.003, source: str = "keypoints"
+) -> KeypointPoses:
+    """Turn keypoint trajectories into object poses.
+
+    Parameters
+    ----------
+    keypoints : (N, K, 3) array_like [m], base frame
+        K = 1 gives positions; K >= 3 rigid keypoints give full poses; K = 2 is an error.
+    max_deviation : float [m]
+        A frame is dropped when one of its keypoints lies farther than this from the rigid fit
+        (the authors used 3 mm).
+    source : str
+        Named in error messages.
+
+    Returns
+    -------
+    KeypointPoses
+        The reference set is the frame (among evenly spaced candidates) whose shape keeps the
+        most frames, then refined to the mean shape of the kept frames.
+    """
+    keypoints = np.asarray(keypoints, dtype=np.float64)
+    if keypoints.ndim != 3 or keypoints.shape[2] != 3 or keypoints.shape[1] == 0:
+        msg = f"{source}: expected keypoints with shape (N, K, 3), got {keypoints.shape}"
+        raise DemoFormatError(msg)
+    n, k = keypoints.shape[:2]
+    if k == 1:
+        return KeypointPoses(
+            poses_from_positions(keypoints[:, 0]), np.ones(n, bool), np.zeros((1, 3)),
+            np.zeros(n), "position",
+        )
+    if k == 2:
+        msg = f"{source}: 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
+        raise DemoFormatError(msg)
+    reference = _best_reference(keypoints, max_deviation)
+    poses, deviation = _fit(reference, keypoints)
+    kept = deviation <= max_deviation
+    if not kept.any():
+        msg = (f"{source}: no frame fits a rigid pose within {max_deviation * 1e3:.1f} mm "
+               f"(smallest deviation {deviation.min() * 1e3:.1f} mm)")
+        raise DemoFormatError(msg)
+    # Refine: the mean shape of the kept frames, expressed in the object frame.
+    refined = _centred(np.einsum(
+        "nji,nkj->nki", poses[kept, :3, :3], keypoints[kept] - poses[kept, None, :3, 3]
+    ).mean(axis=0))
+    refined_poses, refined_dev = _fit(refined, keypoints)
+    if np.count_nonzero(refined_dev <= max_deviation) >= np.count_nonzero(kept):
+        reference, poses, deviation = refined, refined_poses, refined_dev
+        kept = deviation <= max_deviation
+    return KeypointPoses(poses[kept], kept, reference, deviation, "pose")
+
+
+def _centred(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    return points - points.mean(axis=0)
+
+
+def _fit(reference: NDArray[np.float64], keypoints: NDArray[np.float64]):
+    poses, residual = kabsch(reference, keypoints)
+    return poses, residual.max(axis=1)
+
+
+def _best_reference(keypoints: NDArray[np.float64], max_deviation: float) -> NDArray[np.float64]:
+    n, k = keypoints.shape[:2]
+    candidates = _centred_each(keypoints[_spaced(n, _REFERENCE_CANDIDATES)])
+    scoring = keypoints[_spaced(n, _SCORING_FRAMES)]
+    # All candidate x scoring-frame pairs in one batched Kabsch.
+    sources = np.repeat(candidates, len(scoring), axis=0)
+    targets = np.tile(scoring, (len(candidates), 1, 1))
+    _, residual = kabsch(sources, targets)
+    kept = (residual.max(axis=1) <= max_deviation).reshape(len(candidates), len(scoring))
+    return candidates[int(np.argmax(kept.sum(axis=1)))]
+
+
+def _spaced(n: int, count: int) -> NDArray[np.intp]:
+    return np.unique(np.linspace(0, n - 1, min(n, count)).astype(int))
+
+
+def _centred_each(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    return points - points.mean(axis=1, keepdims=True)
