@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
 
 from .errors import ContactLearnError
 
@@ -27,12 +30,91 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--known", action="append", default=[], metavar="I.PARAM=VALUE")
     p.add_argument("--use-labels", action="store_true", help="segment by the files' labels")
     p.add_argument("--plot", metavar="DIR", help="draw segmentation and fitted geometry")
+    p.add_argument("--force-threshold", type=float, default=6.0, metavar="N",
+                   help="free-space force threshold stored for the monitor [N] (paper: 6 cable, 1.4 rake)")
+    p.add_argument("--window", type=int, default=8, metavar="SAMPLES",
+                   help="free-space window stored for the monitor (paper: 8 cable, 6 rake)")
     p.set_defaults(run=_run_fit)
 
 
 def _run_fit(args: argparse.Namespace) -> None:
-    msg = "fit: not implemented yet"
-    raise ContactLearnError(msg)
+    from .demo import load_demo
+    from .pipeline import learn_task
+
+    demos = [load_demo(path) for path in args.demos]
+    result = learn_task(
+        demos, modes=_parse_modes(args.modes), constraints=_parse_constraints(args.constraints),
+        known=_parse_known(args.known), use_labels=args.use_labels,
+        force_threshold=args.force_threshold, window=args.window,
+    )
+    for demo_result in result.demos:
+        dropped = demo_result.poses.n_dropped
+        if dropped:
+            _say(f"{demo_result.demo.source}: dropped {dropped} of {demo_result.demo.n_frames} frames "
+                 "whose keypoints don't fit a rigid pose")
+    for mode, fit in zip(result.model.modes, result.fits, strict=True):
+        _say(_describe_fit(mode.name, fit))
+        if not fit.determined:
+            _say(f"warning: mode {mode.name}: geometry not determined by the data: {fit.advice}")
+    if args.plot:
+        from .plots import plot_task_fit
+
+        for path in plot_task_fit(args.plot, result):
+            _say(f"wrote {path}")
+    result.model.save(args.output)
+    _say(f"wrote {args.output}")
+
+
+def _describe_fit(name: str, fit) -> str:
+    head = f"{name}: {fit.type}, {fit.n_frames} frames"
+    if fit.type == "free":
+        return head
+    status = "converged" if fit.converged else f"NOT converged ({fit.solver})"
+    lines = [f"{head}, rms {fit.rms * 1e3:.2f} mm, max {fit.max * 1e3:.2f} mm, {status}"]
+    for key, value in fit.params.items():
+        values = ", ".join(f"{v:.4f}" for v in np.atleast_1d(value))
+        cov = fit.covariance.get(key)
+        spread = "known" if cov is None else f"+/- {1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov)))) * 1e3:.1f} mm (95 %)"
+        lines.append(f"    {key} = [{values}] {spread}")
+    return "\n".join(lines)
+
+
+def _parse_modes(text: str) -> int | str:
+    if text == "auto":
+        return "auto"
+    try:
+        count = int(text)
+    except ValueError:
+        count = 0
+    if count < 1:
+        msg = f"--modes: expected 'auto' or a positive integer, got {text!r}"
+        raise ContactLearnError(msg)
+    return count
+
+
+def _parse_constraints(text: str) -> list[str] | str:
+    return "auto" if text == "auto" else [name.strip() for name in text.split(",")]
+
+
+def _parse_known(items: Sequence[str]) -> dict[int, dict[str, np.ndarray]]:
+    known: dict[int, dict[str, np.ndarray]] = {}
+    for item in items:
+        target, _, value = item.partition("=")
+        mode, _, param = target.partition(".")
+        try:
+            numbers = np.array([float(v) for v in value.split(",")])
+            index = int(mode)
+        except ValueError:
+            index, numbers = -1, np.zeros(0)
+        if index < 0 or not param or not numbers.size or not np.all(np.isfinite(numbers)):
+            msg = f"--known {item!r}: expected MODE.PARAM=VALUE[,VALUE...], e.g. 1.radius=0.28"
+            raise ContactLearnError(msg)
+        known.setdefault(index, {})[param] = numbers[0] if numbers.size == 1 else numbers
+    return known
+
+
+def _say(text: str) -> None:
+    print(text, file=sys.stderr)
 
 
 def _add_segment(sub: argparse._SubParsersAction) -> None:
@@ -45,8 +127,24 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_segment(args: argparse.Namespace) -> None:
-    msg = "segment: not implemented yet"
-    raise ContactLearnError(msg)
+    from .demo import load_demo
+    from .model import write_text_atomic
+    from .pipeline import learn_segmentation
+
+    demo = load_demo(args.demo)
+    result = learn_segmentation(demo, modes=_parse_modes(args.modes))
+    labels = result.labels_per_input_frame()
+    rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(demo.t, labels, strict=True))]
+    if args.plot:
+        from .plots import plot_segmentation
+
+        plot_segmentation(args.plot, result.t, result.poses.poses, result.segmentation,
+                          reference_labels=None if demo.labels is None else demo.labels[result.poses.kept])
+        _say(f"wrote {args.plot}")
+    write_text_atomic(Path(args.output), "\n".join(rows) + "\n")
+    counts = np.bincount(labels)
+    _say(f"{args.demo}: {result.segmentation.n_modes} modes, frames per mode {counts.tolist()}; "
+         f"wrote {args.output}")
 
 
 # --- replay ----------------------------------------------------------------------------------

@@ -1,0 +1,263 @@
+"""From demonstrations to a task model: the glue between the stages, and nothing else.
+
+``poses_from_keypoints`` -> ``segment`` (each demo) -> modes matched by order and pooled ->
+``select_constraint`` / ``fit_constraint`` per mode -> :class:`~contactlearn.model.TaskModel`.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .constraints import get_constraint
+from .constraints.fit import ConstraintFit, fit_constraint
+from .constraints.select import select_constraint
+from .demo import Demonstration
+from .errors import FitError
+from .keypoints import KeypointPoses, poses_from_keypoints
+from .model import DEFAULT_MONITOR, Mode, TaskModel
+from .segmentation import Segmentation, segment
+
+#: A mode needs at least this many frames (pooled over demos) to be fitted.
+MIN_FRAMES = 10
+
+Known = Mapping[int, Mapping[str, ArrayLike]]
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """One demonstration after pose recovery and segmentation (labels over the kept frames)."""
+
+    demo: Demonstration
+    poses: KeypointPoses
+    segmentation: Segmentation
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """(M,) [s] time of the kept frames."""
+        return self.demo.t[self.poses.kept]
+
+    def labels_per_input_frame(self) -> NDArray[np.int64]:
+        """(N,) mode of every input frame; a dropped frame takes the label of the nearest kept one."""
+        kept_t = self.t
+        nearest = np.abs(self.demo.t[:, None] - kept_t[None, :]).argmin(axis=1)
+        return self.segmentation.labels[nearest]
+
+
+@dataclass(frozen=True)
+class TaskFit:
+    """Everything learned: the model plus the per-demo and per-mode intermediate results."""
+
+    model: TaskModel
+    demos: tuple[DemoResult, ...]
+    fits: tuple[ConstraintFit, ...]
+    scores: tuple[dict[str, float], ...]
+
+
+def fit_task(
+    demos: Sequence[Demonstration],
+    *,
+    modes: int | Literal["auto"] = "auto",
+    constraints: Sequence[str] | Literal["auto"] = "auto",
+    known: Known | None = None,
+    **options: Any,
+) -> TaskModel:
+    """Learn a task model from demonstrations of one task.
+
+    Parameters
+    ----------
+    demos : sequence of Demonstration
+        Keypoints in the base frame [m]; all of one task, with the same keypoints.
+    modes : int or "auto"
+        Number of contact modes (free space included), or chosen per demo automatically.
+    constraints : "auto" or sequence of str
+        Constraint type per mode in time order (e.g. ``["free", "radius", "radius"]``), or
+        the best-fitting type per mode.
+    known : mapping of int to mapping of str to array_like, optional
+        Known geometry per mode index, e.g. ``{1: {"radius": 0.28}}`` [m].
+    **options
+        Passed to :func:`learn_task` (``use_labels``, ``max_deviation``, ``force_threshold``,
+        ``window``, ``random_state``).
+
+    Examples
+    --------
+    >>> model = fit_task([demo], modes=2, constraints=["free", "radius"])  # doctest: +SKIP
+    """
+    return learn_task(demos, modes=modes, constraints=constraints, known=known, **options).model
+
+
+def learn_task(
+    demos: Sequence[Demonstration],
+    *,
+    modes: int | Literal["auto"] = "auto",
+    constraints: Sequence[str] | Literal["auto"] = "auto",
+    known: Known | None = None,
+    use_labels: bool = False,
+    max_deviation: float = 0.003,
+    force_threshold: float = DEFAULT_MONITOR["force_threshold"],
+    window: int = DEFAULT_MONITOR["window"],
+    random_state: int = 0,
+) -> TaskFit:
+    """:func:`fit_task`, returning the intermediate results too (for figures and messages).
+
+    ``use_labels`` segments by the files' stored labels instead of the GMM; ``max_deviation``
+    [m] gates frames whose keypoints don't fit a rigid pose; ``force_threshold`` [N] and
+    ``window`` [samples] are stored for the online monitor.
+    """
+    if not demos:
+        msg = "fit: expected at least one demonstration"
+        raise FitError(msg)
+    types = None if constraints == "auto" else [get_constraint(name).type for name in constraints]
+    n_modes = _mode_count(modes, types)
+    known = dict(known or {})
+    poses = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, source=d.source) for d in demos]
+    pose_kind = _common_pose_kind(demos, poses)
+    results = _segment_all(demos, poses, n_modes, use_labels, random_state)
+    count = results[0].segmentation.n_modes
+    _check_known(known, count, types)
+    fits, scores = [], []
+    for index in range(count):
+        frames, groups = _pooled_mode(results, index)
+        if types is None:
+            fit, score = select_constraint(
+                frames, pose_kind=pose_kind, keypoints=poses[0].reference,
+                known=known.get(index), groups=groups, random_state=random_state,
+            )
+        else:
+            fit = fit_constraint(
+                types[index], frames, keypoints=poses[0].reference, known=known.get(index),
+                groups=groups, random_state=random_state,
+            )
+            score = {}
+        fits.append(fit)
+        scores.append(score)
+    modes_out = tuple(_mode(index, fit, results[0]) for index, fit in enumerate(fits))
+    monitor = {"force_threshold": float(force_threshold), "window": int(window)}
+    model = TaskModel(modes_out, pose_kind=pose_kind, monitor=monitor)
+    return TaskFit(model, tuple(results), tuple(fits), tuple(scores))
+
+
+def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:
+    if modes == "auto":
+        return len(types) if types is not None else "auto"
+    if isinstance(modes, bool) or not isinstance(modes, (int, np.integer)) or modes < 1:
+        msg = f"modes: expected 'auto' or a positive integer, got {modes!r}"
+        raise FitError(msg)
+    if types is not None and len(types) != modes:
+        msg = f"constraints: {len(types)} types given for {modes} modes"
+        raise FitError(msg)
+    return int(modes)
+
+
+def _common_pose_kind(demos: Sequence[Demonstration], poses: Sequence[KeypointPoses]) -> str:
+    kinds = {p.pose_kind for p in poses}
+    counts = {d.n_keypoints for d in demos}
+    if len(kinds) > 1 or len(counts) > 1:
+        listing = ", ".join(f"{d.source} ({d.n_keypoints})" for d in demos)
+        msg = f"demonstrations of one task need the same keypoints; got {listing}"
+        raise FitError(msg)
+    return kinds.pop()
+
+
+def _segment_all(
+    demos: Sequence[Demonstration],
+    poses: Sequence[KeypointPoses],
+    n_modes: int | Literal["auto"],
+    use_labels: bool,
+    random_state: int,
+) -> list[DemoResult]:
+    def run(demo: Demonstration, kp: KeypointPoses, count: int | str) -> DemoResult:
+        t = demo.t[kp.kept]
+        if use_labels:
+            seg = _segmentation_from_labels(demo, kp)
+        else:
+            seg = segment(t, kp.poses, n_modes=count, pose_kind=kp.pose_kind,
+                          keypoints=kp.reference, random_state=random_state)
+        return DemoResult(demo, kp, seg)
+
+    results = [run(d, kp, n_modes) for d, kp in zip(demos, poses, strict=True)]
+    counts = [r.segmentation.n_modes for r in results]
+    if len(set(counts)) > 1:
+        if use_labels:
+            listing = ", ".join(f"{r.demo.source}: {c}" for r, c in zip(results, counts, strict=True))
+            msg = f"--use-labels: the demonstrations' labels have different numbers of modes ({listing})"
+            raise FitError(msg)
+        # Modes are matched by order, so all demos need the same count: take the most common.
+        common = Counter(counts).most_common(1)[0][0]
+        results = [r if c == common else run(r.demo, r.poses, common)
+                   for r, c in zip(results, counts, strict=True)]
+    return results
+
+
+def _segmentation_from_labels(demo: Demonstration, kp: KeypointPoses) -> Segmentation:
+    if demo.labels is None:
+        msg = f"{demo.source}: --use-labels needs a 'label' column"
+        raise FitError(msg)
+    raw = demo.labels[kp.kept]
+    values = list(dict.fromkeys(raw.tolist()))  # in order of first appearance
+    labels = np.array([values.index(v) for v in raw])
+    if np.any(np.diff(labels) < 0):
+        msg = f"{demo.source}: field 'label': expected contiguous modes in time order"
+        raise FitError(msg)
+    weights = np.eye(len(values))[labels]
+    return Segmentation(labels=labels, weights=weights, n_modes=len(values), scores={})
+
+
+def _check_known(known: dict[int, Mapping[str, ArrayLike]], count: int, types: list[str] | None) -> None:
+    for index, params in known.items():
+        if not 0 <= index < count:
+            msg = f"--known {index}.{next(iter(params), '?')}: mode {index} does not exist (modes 0..{count - 1})"
+            raise FitError(msg)
+        if types is not None:
+            cls = get_constraint(types[index])
+            names = {p.name for p in cls.params}
+            for name in params:
+                if name not in names:
+                    msg = (f"--known {index}.{name}: a '{cls.type}' constraint has no parameter "
+                           f"'{name}' (has {', '.join(sorted(names)) or 'none'})")
+                    raise FitError(msg)
+
+
+def _pooled_mode(results: Sequence[DemoResult], index: int) -> tuple[NDArray, NDArray]:
+    frames, groups = [], []
+    for number, result in enumerate(results):
+        mask = result.segmentation.labels == index
+        frames.append(result.poses.poses[mask])
+        groups.append(np.full(int(mask.sum()), number))
+    pooled = np.concatenate(frames)
+    if len(pooled) < MIN_FRAMES:
+        sizes = ", ".join(f"{r.demo.source}: {len(f)}" for r, f in zip(results, frames, strict=True))
+        msg = f"mode {index} has {len(pooled)} frames ({sizes}), expected at least {MIN_FRAMES}"
+        raise FitError(msg)
+    return pooled, np.concatenate(groups)
+
+
+def _mode(index: int, fit: ConstraintFit, first: DemoResult) -> Mode:
+    mask = first.segmentation.labels == index
+    t = first.t[mask]
+    name = "free_space" if fit.type == "free" else f"{fit.type}_{index}"
+    return Mode(
+        name=name,
+        constraint_type=fit.type,
+        params=dict(fit.params),
+        fit=fit.to_dict(),
+        trajectory_t=t - t[0] if len(t) else t,
+        trajectory_poses=first.poses.poses[mask],
+    )
+
+
+def learn_segmentation(
+    demo: Demonstration,
+    *,
+    modes: int | Literal["auto"] = "auto",
+    max_deviation: float = 0.003,
+    random_state: int = 0,
+) -> DemoResult:
+    """Poses and segmentation of one demonstration (what ``contactlearn segment`` runs)."""
+    kp = poses_from_keypoints(demo.keypoints, max_deviation=max_deviation, source=demo.source)
+    return _segment_all([demo], [kp], _mode_count(modes, None), False, random_state)[0]
