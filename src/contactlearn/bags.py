@@ -1,0 +1,394 @@
+"""Recordings: ROS 1 bags and ROS 2 bags (sqlite3, MCAP) read with ``rosbags``, no ROS install.
+
+:func:`read_wrench_recording` returns the F/T sensor's wrench stream together with the TCP pose
+from ``/tf`` (and ``/tf_static``), interpolated to the wrench stamps, as a
+:class:`WrenchRecording`; :func:`load_object_to_tcp` reads the object-to-TCP transform that turns
+the TCP pose into the object pose; :func:`replay_recording` runs the contact monitor over a
+recording, sample by sample, as it would have run online.
+
+Frames and times
+----------------
+- The TCP pose ``T_tcp_in_base`` is the tf transform from ``base_frame`` to ``tcp_frame``
+  (default ``base`` -> ``tool0_controller``, what the UR driver publishes). When no direct
+  transform exists, the chain through the tf tree is composed (e.g. base -> base_link -> tool0),
+  each dynamic link interpolated on its own: position linearly, rotation by SLERP.
+- The wrench is taken as measured at the TCP origin in TCP axes, the paper's assumption (a flange
+  F/T sensor whose frame is the TCP; in the UR recordings the ``WrenchStamped`` header says
+  ``tool0_controller``). If the sensor frame differs and is in tf, pass it as ``sensor_frame``:
+  the wrench is then moved to the TCP with the sensor-to-TCP transform, taken as rigid (looked up
+  at the first wrench stamp).
+- Times are header stamps; a zero stamp falls back to the time the message was recorded. Wrench
+  samples outside the time span of the tf chain are dropped and counted (``n_dropped``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection
+from rosbags.typesys import Stores, get_typestore
+from scipy.spatial.transform import Rotation, Slerp
+
+from .errors import BagFormatError, ContactLearnError
+from .geometry import check_pose, invert_pose, pose_from_rotation_translation, wrench_adjoint
+
+Array = NDArray[np.float64]
+
+WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+_NS = 1e-9
+
+
+@dataclass(frozen=True)
+class WrenchRecording:
+    """A wrench stream with the TCP pose at each wrench stamp.
+
+    Attributes
+    ----------
+    path : str
+        The bag read.
+    t : (N,) [s]
+        Wrench stamps relative to ``t0_ns``, increasing.
+    t0_ns : int
+        ROS time [ns] of the first kept wrench sample.
+    wrench_tcp : (N, 6) [N, N m]
+        Wrench at the TCP origin, TCP axes.
+    T_tcp_in_base : (N, 4, 4)
+        TCP pose in the base frame [m], interpolated to ``t``.
+    base_frame, tcp_frame : str
+        The tf frames of ``T_tcp_in_base``.
+    wrench_frame : str
+        ``frame_id`` of the first wrench message header (what the sensor driver said).
+    sensor_frame : str
+        The frame the wrench was taken to be measured in (``tcp_frame`` unless asked otherwise).
+    n_dropped : int
+        Wrench messages outside the tf time span, not in the arrays.
+    """
+
+    path: str
+    t: Array
+    t0_ns: int
+    wrench_tcp: Array
+    T_tcp_in_base: Array
+    base_frame: str
+    tcp_frame: str
+    wrench_frame: str
+    sensor_frame: str
+    n_dropped: int
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+# --- public entry points ---------------------------------------------------------------------
+
+
+def read_wrench_recording(
+    path: str | Path,
+    *,
+    wrench_topic: str = "/wrench",
+    tf_topic: str = "/tf",
+    tf_static_topic: str = "/tf_static",
+    base_frame: str = "base",
+    tcp_frame: str = "tool0_controller",
+    sensor_frame: str | None = None,
+) -> WrenchRecording:
+    """Read a wrench topic and the TCP pose from tf, aligned at the wrench stamps.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ROS 1 ``.bag`` file, a ROS 2 bag directory (sqlite3 or MCAP storage), or a single
+        ``.db3`` / ``.mcap`` file.
+    wrench_topic : str
+        Topic of ``geometry_msgs/WrenchStamped`` messages.
+    tf_topic, tf_static_topic : str
+        Topics of ``tf2_msgs/TFMessage``: sampled transforms, and constant ones. Either may be
+        absent from the bag, not both.
+    base_frame, tcp_frame : str
+        tf frames of the TCP pose: ``T_tcp_in_base`` maps TCP coordinates to base coordinates.
+    sensor_frame : str, optional
+        tf frame in which the wrench is measured, if it is not ``tcp_frame``.
+
+    Returns
+    -------
+    WrenchRecording
+
+    Raises
+    ------
+    BagFormatError
+        The bag cannot be read, lacks the topics or frames, or has no wrench sample within the
+        time span of the tf chain. The message names the bag and lists what it has.
+    """
+    path = Path(path)
+    with _open_bag(path) as reader:
+        wrench_conns = _connections(reader, path, [wrench_topic], WRENCH_TYPE)
+        tf_topics = _present(reader, path, [tf_topic, tf_static_topic])
+        tf_conns = _connections(reader, path, tf_topics, TF_TYPE)
+        stamps, wrench, wrench_frame = _read_wrenches(reader, wrench_conns, path, wrench_topic)
+        tf = _TfTree.from_messages(_deserialized(reader, tf_conns), static_topic=tf_static_topic)
+    T_tcp, inside = tf.lookup(base_frame, tcp_frame, stamps, where=path)
+    stamps, wrench, T_tcp = stamps[inside], wrench[inside], T_tcp[inside]
+    if len(stamps) == 0:
+        span = f"the tf time span of {base_frame} -> {tcp_frame}"
+        msg = f"{path}: no {wrench_topic} message within {span}"
+        raise BagFormatError(msg)
+    if sensor_frame is not None and sensor_frame != tcp_frame:
+        T_sensor_in_tcp, _ = tf.lookup(tcp_frame, sensor_frame, stamps[:1], where=path)
+        wrench = wrench @ wrench_adjoint(T_sensor_in_tcp[0]).T
+    return WrenchRecording(
+        path=str(path),
+        t=(stamps - stamps[0]) * _NS,
+        t0_ns=int(stamps[0]),
+        wrench_tcp=wrench,
+        T_tcp_in_base=T_tcp,
+        base_frame=_frame(base_frame),
+        tcp_frame=_frame(tcp_frame),
+        wrench_frame=wrench_frame,
+        sensor_frame=_frame(sensor_frame or tcp_frame),
+        n_dropped=int(np.count_nonzero(~inside)),
+    )
+
+
+def load_object_to_tcp(spec: str | Path) -> Array:
+    """Load ``T_object_in_tcp`` from ``FILE.json`` or ``FILE.json:KEY``.
+
+    The file holds either one 4x4 nested list, or a dict of them by object name (the format of
+    ``object_to_tcp.json``: ``T_object_in_base = T_tcp_in_base @ T``); a dict needs a KEY.
+
+    Parameters
+    ----------
+    spec : str or Path
+        ``path`` or ``path:key``. A path that exists as given is never split at a colon.
+
+    Returns
+    -------
+    (4, 4) object pose in the TCP frame [m]
+
+    Raises
+    ------
+    ContactLearnError
+        Unreadable file, missing key (the message lists the keys), or not a valid transform.
+    """
+    path, key = _split_spec(str(spec))
+    try:
+        content = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        msg = f"{path}: cannot read an object-to-TCP JSON file ({error})"
+        raise ContactLearnError(msg) from None
+    name = f"{path}:{key}" if key is not None else path
+    if isinstance(content, dict):
+        if key not in content:
+            wanted = "a key (FILE.json:KEY)" if key is None else f"key {key!r}"
+            msg = f"{path}: expected {wanted}, the file has keys {sorted(content)}"
+            raise ContactLearnError(msg)
+        content = content[key]
+    elif key is not None:
+        msg = f"{path}: key {key!r} given, but the file holds a single transform, not a dict"
+        raise ContactLearnError(msg)
+    try:
+        return check_pose(content, name=name)
+    except (ValueError, TypeError) as error:
+        raise ContactLearnError(str(error)) from None
+
+
+# --- opening and topics ----------------------------------------------------------------------
+
+
+@contextmanager
+def _open_bag(path: Path) -> Iterator[AnyReader]:
+    if not path.exists():
+        msg = f"{path}: no such bag"
+        raise BagFormatError(msg)
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
+        reader.open()
+    except (AnyReaderError, OSError, ValueError) as error:
+        msg = f"{path}: cannot read as a ROS 1 or ROS 2 bag ({error})"
+        raise BagFormatError(msg) from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _topic_listing(reader: AnyReader) -> str:
+    return ", ".join(f"{name} ({info.msgtype})" for name, info in reader.topics.items())
+
+
+def _present(reader: AnyReader, path: Path, topics: Sequence[str]) -> list[str]:
+    present = [topic for topic in topics if topic in reader.topics]
+    if not present:
+        msg = f"{path}: no tf topic ({' or '.join(topics)}); topics in the bag: "
+        raise BagFormatError(msg + _topic_listing(reader))
+    return present
+
+
+def _connections(
+    reader: AnyReader, path: Path, topics: Sequence[str], msgtype: str
+) -> list[Connection]:
+    for topic in topics:
+        info = reader.topics.get(topic)
+        if info is None or info.msgtype != msgtype:
+            found = "missing" if info is None else f"of type {info.msgtype}"
+            msg = f"{path}: topic {topic} ({msgtype}) {found}; topics in the bag: "
+            raise BagFormatError(msg + _topic_listing(reader))
+    return [conn for conn in reader.connections if conn.topic in topics]
+
+
+def _deserialized(
+    reader: AnyReader, connections: Sequence[Connection]
+) -> Iterable[tuple[str, int, Any]]:
+    """(topic, receive time [ns], message) of the connections, in receive order."""
+    for conn, log_time, raw in reader.messages(connections=connections):
+        yield conn.topic, log_time, reader.deserialize(raw, conn.msgtype)
+
+
+def _stamp_ns(header: Any, log_time: int) -> int:
+    stamp = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+    return stamp if stamp != 0 else log_time
+
+
+def _frame(name: str) -> str:
+    return name.lstrip("/")
+
+
+def _read_wrenches(
+    reader: AnyReader, connections: Sequence[Connection], path: Path, topic: str
+) -> tuple[NDArray[np.int64], Array, str]:
+    stamps, rows, frames = [], [], []
+    for _, log_time, msg in _deserialized(reader, connections):
+        f, tau = msg.wrench.force, msg.wrench.torque
+        stamps.append(_stamp_ns(msg.header, log_time))
+        rows.append((f.x, f.y, f.z, tau.x, tau.y, tau.z))
+        frames.append(msg.header.frame_id)
+    if not rows:
+        msg = f"{path}: topic {topic} has no messages"
+        raise BagFormatError(msg)
+    order = np.argsort(stamps, kind="stable")
+    return np.asarray(stamps, dtype=np.int64)[order], np.asarray(rows)[order], _frame(frames[0])
+
+
+def _split_spec(spec: str) -> tuple[str, str | None]:
+    path, sep, key = spec.rpartition(":")
+    if not sep or Path(spec).exists() or not path:
+        return spec, None
+    return path, key
+
+
+# --- tf tree ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Link:
+    """One parent -> child transform: constant (static) or sampled over time."""
+
+    stamps: NDArray[np.int64]  # (K,) [ns]; empty for a static link
+    translations: Array  # (K, 3) [m], or (1, 3) for a static link
+    rotations: Rotation  # K rotations, or 1 for a static link
+
+    @property
+    def static(self) -> bool:
+        return len(self.stamps) == 0
+
+    def at(self, stamps: NDArray[np.int64]) -> tuple[Array, NDArray[np.bool_]]:
+        """Child pose in parent (N, 4, 4) at the stamps, and which stamps lie in the span."""
+        n = len(stamps)
+        if self.static:
+            T = pose_from_rotation_translation(self.rotations.as_matrix()[0], self.translations[0])
+            return np.broadcast_to(T, (n, 4, 4)), np.ones(n, dtype=bool)
+        inside = (stamps >= self.stamps[0]) & (stamps <= self.stamps[-1])
+        if len(self.stamps) == 1:
+            R, p = self.rotations.as_matrix()[[0] * n], np.repeat(self.translations, n, axis=0)
+            return pose_from_rotation_translation(R, p), inside
+        times = (self.stamps - self.stamps[0]) * _NS
+        query = np.clip((stamps - self.stamps[0]) * _NS, times[0], times[-1])
+        p = np.column_stack([np.interp(query, times, self.translations[:, k]) for k in range(3)])
+        R = Slerp(times, self.rotations)(query).as_matrix()
+        return pose_from_rotation_translation(R, p), inside
+
+
+class _TfTree:
+    """The tf graph of a recording: links by (parent, child), looked up along chains."""
+
+    def __init__(self, links: dict[tuple[str, str], _Link]) -> None:
+        self.links = links
+        self.neighbours: dict[str, set[str]] = {}
+        for parent, child in links:
+            self.neighbours.setdefault(parent, set()).add(child)
+            self.neighbours.setdefault(child, set()).add(parent)
+
+    @classmethod
+    def from_messages(
+        cls, messages: Iterable[tuple[str, int, Any]], *, static_topic: str
+    ) -> _TfTree:
+        """Links from (topic, receive time [ns], TFMessage); those on ``static_topic`` constant."""
+        samples: dict[tuple[str, str], list[tuple[int, tuple[float, ...], tuple[float, ...]]]]
+        samples, static = {}, set()
+        for topic, log_time, msg in messages:
+            for tr in msg.transforms:
+                key = (_frame(tr.header.frame_id), _frame(tr.child_frame_id))
+                p, q = tr.transform.translation, tr.transform.rotation
+                stamp = _stamp_ns(tr.header, log_time)
+                samples.setdefault(key, []).append((stamp, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)))
+                if topic == static_topic:
+                    static.add(key)
+        return cls({key: _make_link(rows, key in static) for key, rows in samples.items()})
+
+    def chain(self, parent: str, child: str) -> list[tuple[str, str]] | None:
+        """Frames from parent to child, as (from, to) steps; None when not connected."""
+        previous: dict[str, str] = {parent: parent}
+        queue = deque([parent])
+        while queue:
+            frame = queue.popleft()
+            if frame == child:
+                steps, node = [], child
+                while node != parent:
+                    steps.append((previous[node], node))
+                    node = previous[node]
+                return steps[::-1]
+            for nxt in sorted(self.neighbours.get(frame, ())):
+                if nxt not in previous:
+                    previous[nxt] = frame
+                    queue.append(nxt)
+        return None
+
+    def lookup(
+        self, parent: str, child: str, stamps: NDArray[np.int64], *, where: Path
+    ) -> tuple[Array, NDArray[np.bool_]]:
+        """Child pose in parent (N, 4, 4) at the stamps [ns], and which stamps the chain spans."""
+        parent, child = _frame(parent), _frame(child)
+        steps = self.chain(parent, child)
+        if steps is None:
+            frames = ", ".join(sorted(self.neighbours)) or "none"
+            msg = f"{where}: no tf chain from {parent!r} to {child!r}; tf frames in the bag: "
+            raise BagFormatError(msg + frames)
+        T = np.broadcast_to(np.eye(4), (len(stamps), 4, 4))
+        inside = np.ones(len(stamps), dtype=bool)
+        for a, b in steps:
+            if (a, b) in self.links:
+                step, ok = self.links[(a, b)].at(stamps)
+            else:
+                step, ok = self.links[(b, a)].at(stamps)
+                step = invert_pose(step)
+            T, inside = T @ step, inside & ok
+        return T, inside
+
+
+def _make_link(rows: list[tuple[int, tuple[float, ...], tuple[float, ...]]], static: bool) -> _Link:
+    stamps = np.asarray([row[0] for row in rows], dtype=np.int64)
+    translations = np.asarray([row[1] for row in rows])
+    quats = np.asarray([row[2] for row in rows])
+    if static:
+        return _Link(np.zeros(0, dtype=np.int64), translations[-1:], Rotation.from_quat(quats[-1:]))
+    stamps, first = np.unique(stamps, return_index=True)  # sorted; duplicates keep the first
+    return _Link(stamps, translations[first], Rotation.from_quat(quats[first]))
