@@ -171,14 +171,49 @@ def _run_replay(args: argparse.Namespace) -> None:
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the built-in default, end to end, in simulation")
     p.add_argument("--task", choices=["cable", "rake"], default="cable")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="draws the scene and the noise")
     p.add_argument("-o", "--output", default="out", metavar="DIR")
+    p.add_argument("--quick", action="store_true",
+                   help="constraint-aware controller only, no perturbations (a smoke test)")
     p.set_defaults(run=_run_demo)
 
 
 def _run_demo(args: argparse.Namespace) -> None:
-    msg = "demo: not implemented yet"
-    raise ContactLearnError(msg)
+    import json
+    import time
+
+    from tqdm import tqdm
+
+    from .model import write_text_atomic
+    from .report import write_demo_report
+    from .sim.demonstrator import write_demo_csv
+    from .sim.episode import metrics_document, progress_total, run_demo
+
+    out = Path(args.output)
+    start = time.perf_counter()
+    with tqdm(total=progress_total(quick=args.quick), unit="step", file=sys.stderr,
+              desc=f"demo {args.task}", leave=False) as bar:
+        run = run_demo(args.task, seed=args.seed, quick=args.quick, on_step=bar.update)
+    out.mkdir(parents=True, exist_ok=True)
+    names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
+    write_demo_csv(out / names["demo"], run.recording)
+    run.model.save(out / names["model"])
+    document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))
+    write_text_atomic(out / names["metrics"], json.dumps(document, indent=1) + "\n")
+    report = write_demo_report(out, run, files=list(names.values()))
+    print(_demo_summary(document))
+    print(f"wrote {report} and {', '.join(str(out / n) for n in names.values())}")
+
+
+def _demo_summary(document: dict) -> str:
+    keys = ("detection_accuracy", "transition_latency_ms", "task_success", "pivot_error_cm",
+            "plane_normal_error_deg", "max_force_n")
+    parts = [f"{k}={document[k]:.3g}" if isinstance(document[k], float) else f"{k}={document[k]}"
+             for k in keys if k in document]
+    recoveries = [p["recovery_s"] for p in document.get("perturbations", [])]
+    if recoveries:
+        parts.append("recovery_s=" + ",".join("none" if r is None else f"{r:.2f}" for r in recoveries))
+    return f"{document['task']} seed {document['seed']}: " + " ".join(parts)
 
 
 # --- bench -----------------------------------------------------------------------------------

@@ -46,3 +46,177 @@ def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
         plot_constraint_fit(path, frames, fit, title=f"mode {index}: {mode.name}")
         written.append(path)
     return written
+
+
+# --- closed loop in simulation (contactlearn demo) -------------------------------------------
+
+
+def _shade_modes(ax, t, modes, colours) -> None:
+    """Shade the time axis by mode: one translucent band per contiguous run."""
+    import numpy as np
+
+    starts = np.flatnonzero(np.diff(modes)) + 1
+    bounds = [0, *starts, len(t) - 1]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        ax.axvspan(t[a], t[b], color=colours(int(modes[a]) % 10), alpha=0.12, lw=0)
+
+
+def _mark_perturbations(ax, perturbations, *, label: bool) -> None:
+    for p in perturbations:
+        ax.axvspan(p.start, p.end, facecolor="none", edgecolor="0.2", hatch="//", lw=0.6)
+        if label:
+            ax.annotate(p.kind, (p.start, 1.0), xycoords=("data", "axes fraction"),
+                        xytext=(2, -10), textcoords="offset points", fontsize=8)
+
+
+def plot_episode(path: str | os.PathLike[str], log: Any, mode_names: list[str], *,
+                 title: str) -> Path:
+    """Forces, residuals and modes over time of one closed-loop episode.
+
+    Ground-truth modes are shaded in every panel, perturbations hatched and named.
+
+    Parameters
+    ----------
+    path : output PNG
+    log : contactlearn.sim.episode.EpisodeLog
+    mode_names : names of the task model's modes, in time order
+    title : figure title
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    colours = plt.get_cmap("tab10")
+    t = log.t
+    fig, (ax_f, ax_r, ax_m) = plt.subplots(
+        3, 1, sharex=True, figsize=(10, 7.5), height_ratios=[3, 3, 1.4]
+    )
+    force = log.wrench[:, :3]
+    for axis, name in enumerate("xyz"):
+        ax_f.plot(t, force[:, axis], lw=0.6, label=f"$F_{name}$")
+    ax_f.plot(t, np.linalg.norm(force, axis=1), color="k", lw=0.9, label="|F|")
+    ax_f.set_ylabel("force at object [N]\n(base axes)")
+    ax_f.legend(loc="upper right", ncol=4, fontsize=8)
+    for index, name in enumerate(mode_names):
+        if np.all(np.isnan(log.residuals[:, index])):
+            continue
+        ax_r.plot(t, log.residuals[:, index], color=colours(index % 10), lw=0.8,
+                  label=f"residual {name}")
+    ax_r.set_ylabel("residual [N]")
+    ax_r.legend(loc="upper right", fontsize=8)
+    ax_m.step(t, log.true_mode, where="post", color="k", lw=1.6, label="true")
+    ax_m.step(t, log.mode, where="post", color="tab:red", lw=0.9, ls="--", label="monitor")
+    ax_m.set_yticks(range(len(mode_names)), mode_names, fontsize=8)
+    ax_m.set_ylim(-0.5, len(mode_names) - 0.5)
+    ax_m.legend(loc="lower right", fontsize=8, ncol=2)
+    ax_m.set_xlabel("t [s]")
+    for ax in (ax_f, ax_r, ax_m):
+        _shade_modes(ax, t, log.true_mode, colours)
+        _mark_perturbations(ax, log.perturbations, label=ax is ax_f)
+    ax_f.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_geometry_vs_truth(path: str | os.PathLike[str], frames: list[Any], model: Any,
+                           truth: list[dict[str, Any]], *, title: str) -> Path:
+    """The demonstrated frames of each mode with the fitted geometry against the true one, 3-D.
+
+    Parameters
+    ----------
+    path : output PNG
+    frames : per model mode, (N_i, 4, 4) object in base [m] of its demonstrated frames
+    model : contactlearn.model.TaskModel
+    truth : per mode in time order, the true constraint as ``{"type": ..., **params}`` in the
+        parameter layout of the constraint types (``radius``: center, radius; ``line_on_plane``:
+        normal, offset; ``hinge``: c0, c1), or ``{"type": "free"}``
+    title : figure title
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    colours = plt.get_cmap("tab10")
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    for index, (mode, poses) in enumerate(zip(model.modes, frames, strict=True)):
+        p = np.asarray(poses)[:, :3, 3]
+        ax.scatter(*p.T, s=3, color=colours(index % 10), alpha=0.6, label=f"demo: {mode.name}")
+        centre = p.mean(axis=0)
+        _draw_constraint(ax, {"type": mode.constraint_type, **mode.params}, centre,
+                         colour=colours(index % 10), style="-", label=f"fitted {mode.name}")
+        if index < len(truth):
+            _draw_constraint(ax, truth[index], centre, colour="k", style=":",
+                             label=f"true {truth[index]['type']}" if truth[index]["type"] != "free"
+                             else None)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    _equal_3d(ax)
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _draw_constraint(ax, constraint: dict[str, Any], near, *, colour, style: str, label) -> None:
+    """Sphere cap (radius), plane patch (line_on_plane) or hinge axis (hinge) near ``near``."""
+    import numpy as np
+
+    kind = constraint["type"]
+    if kind == "radius":
+        c, r = np.asarray(constraint["center"]), float(constraint["radius"])
+        ax.scatter(*c, marker="x" if style == "-" else "+", s=60, color=colour)
+        u = (np.asarray(near) - c) / max(np.linalg.norm(np.asarray(near) - c), 1e-9)
+        for circle in _great_circles(c, r, u):
+            ax.plot(*circle.T, color=colour, ls=style, lw=0.9, label=label)
+            label = None
+    elif kind == "line_on_plane":
+        n, d = np.asarray(constraint["normal"]), float(constraint["offset"])
+        corners = _plane_patch(n, d, near, half=0.12)
+        ax.plot(*corners.T, color=colour, ls=style, lw=1.0, label=label)
+    elif kind == "hinge":
+        axis = np.vstack([constraint["c0"], constraint["c1"]])
+        ax.plot(*axis.T, color=colour, ls=style, lw=2.0, marker="o", ms=3, label=label)
+
+
+def _great_circles(c, r, u, span: float = 0.9):
+    """Two arcs (each (60, 3)) of the sphere (c, r) through the point c + r u, ``span`` rad long."""
+    import numpy as np
+
+    helper = np.array([0.0, 0.0, 1.0]) if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    a = np.cross(u, helper)
+    a /= np.linalg.norm(a)
+    b = np.cross(u, a)
+    s = np.linspace(-span, span, 60)[:, None]
+    return [c + r * (np.cos(s) * u + np.sin(s) * w) for w in (a, b)]
+
+
+def _plane_patch(n, d, near, *, half: float):
+    """Closed outline (5, 3) of a square patch of the plane n.x = d centred under ``near``."""
+    import numpy as np
+
+    n = n / np.linalg.norm(n)
+    centre = near - (n @ near - d) * n
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = np.cross(n, helper)
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    corners = [centre + half * (sa * a + sb * b) for sa, sb in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    return np.vstack([*corners, corners[0]])
+
+
+def _equal_3d(ax) -> None:
+    import numpy as np
+
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    centre, radius = limits.mean(axis=1), (limits[:, 1] - limits[:, 0]).max() / 2
+    ax.set_xlim3d(centre[0] - radius, centre[0] + radius)
+    ax.set_ylim3d(centre[1] - radius, centre[1] + radius)
+    ax.set_zlim3d(centre[2] - radius, centre[2] + radius)
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
