@@ -65,21 +65,21 @@ def _mark_perturbations(ax, perturbations, *, label: bool) -> None:
     for p in perturbations:
         ax.axvspan(p.start, p.end, facecolor="none", edgecolor="0.2", hatch="//", lw=0.6)
         if label:
-            ax.annotate(p.kind, (p.start, 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(2, -10), textcoords="offset points", fontsize=8)
+            ax.annotate(p.kind, (p.start, 0.0), xycoords=("data", "axes fraction"),
+                        xytext=(2, 3), textcoords="offset points", fontsize=8)
 
 
-def plot_episode(path: str | os.PathLike[str], log: Any, mode_names: list[str], *,
-                 title: str) -> Path:
+def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: str) -> Path:
     """Forces, residuals and modes over time of one closed-loop episode.
 
-    Ground-truth modes are shaded in every panel, perturbations hatched and named.
+    Ground-truth modes are shaded in every panel, perturbations hatched and named, the
+    monitor's free-space force threshold dashed.
 
     Parameters
     ----------
     path : output PNG
     log : contactlearn.sim.episode.EpisodeLog
-    mode_names : names of the task model's modes, in time order
+    model : contactlearn.model.TaskModel the monitor ran on
     title : figure title
     """
     import numpy as np
@@ -94,15 +94,17 @@ def plot_episode(path: str | os.PathLike[str], log: Any, mode_names: list[str], 
     for axis, name in enumerate("xyz"):
         ax_f.plot(t, force[:, axis], lw=0.6, label=f"$F_{name}$")
     ax_f.plot(t, np.linalg.norm(force, axis=1), color="k", lw=0.9, label="|F|")
+    ax_f.axhline(model.monitor["force_threshold"], color="k", ls="--", lw=0.7,
+                 label="free-space threshold")
     ax_f.set_ylabel("force at object [N]\n(base axes)")
-    ax_f.legend(loc="upper right", ncol=4, fontsize=8)
-    for index, name in enumerate(mode_names):
-        if np.all(np.isnan(log.residuals[:, index])):
-            continue
-        ax_r.plot(t, log.residuals[:, index], color=colours(index % 10), lw=0.8,
-                  label=f"residual {name}")
-    ax_r.set_ylabel("residual [N]")
-    ax_r.legend(loc="upper right", fontsize=8)
+    ax_f.legend(loc="upper left", ncol=5, fontsize=8)
+    mode_names = model.mode_names
+    for index, mode in enumerate(model.modes):
+        if mode.constraint_type != "free":
+            ax_r.plot(t, log.residuals[:, index], color=colours(index % 10), lw=0.8,
+                      label=f"residual {mode.name}")
+    ax_r.set_ylabel("residual $\\|F - J^+ J F\\|$ [N]")
+    ax_r.legend(loc="upper left", fontsize=8)
     ax_m.step(t, log.true_mode, where="post", color="k", lw=1.6, label="true")
     ax_m.step(t, log.mode, where="post", color="tab:red", lw=0.9, ls="--", label="monitor")
     ax_m.set_yticks(range(len(mode_names)), mode_names, fontsize=8)

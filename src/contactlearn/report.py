@@ -24,6 +24,7 @@ METRIC_ROWS = (
     ("final_mode_held_s", "final mode held at the end [s]", "{:.1f}", ">= 1"),
     ("end_error_cm", "end pose error [cm]", "{:.1f}", "<= 2"),
     ("max_force_n", "max force [N]", "{:.1f}", ""),
+    ("force_p99_n", "force, 99th percentile [N]", "{:.1f}", ""),
     ("episode_s", "episode length [s]", "{:.1f}", ""),
 )
 #: Geometry rows: key, label, format, target.
@@ -183,8 +184,8 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
                                                  title=f"{run.task}: fitted vs true").name))
     for name, log in run.logs.items():
         title = f"{run.task}, {VARIANT_TITLES[name]}: true modes shaded, perturbations hatched"
-        figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log,
-                                                  model.mode_names, title=title).name))
+        figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log, model,
+                                                  title=title).name))
     summary = {
         "task": run.task,
         "seed": run.seed,

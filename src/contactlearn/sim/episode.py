@@ -135,8 +135,9 @@ RAKE_PERTURBATIONS = (
 PUSH_STIFFNESS = (250.0, 250.0, 550.0)
 #: Pushes rise and fall over this time [s] (a hand, not a hammer).
 PUSH_RAMP = 0.15
-#: The cable drops onto pivot 1 when it passes this close to it [m].
-HOOK_DISTANCE = 0.015
+#: The cable drops onto pivot 1 when the route over it is at most this much longer [m] (the
+#: plug within about 8 mm of the line through the pivots).
+HOOK_SLACK = 0.0005
 
 
 def run_episode(
@@ -157,16 +158,17 @@ def run_episode(
     Parameters
     ----------
     env : the scene with its robot (reset here)
-    controller : a ``ConstraintAwareController`` of the task model: ``step(T_tcp_in_base,
-        wrench_tcp, dt)`` returns the pose target and the monitor's estimate
+    controller : a ``ConstraintAwareController`` of the task model with an
+        :class:`OnwardFollower`: ``step(T_tcp_in_base, wrench_tcp, dt)`` returns the pose
+        target and the monitor's estimate
     T_model_in_tcp : (4, 4) the task model's object frame in the TCP frame
     path : (P, 3) base [m] demonstrated object positions (model frame)
     end_target : (3,) base [m] the demonstration's final object position (model frame)
     n_modes : number of task modes; the last is the goal
     plans : perturbations, applied in order
     max_time : [s] the episode stops here at the latest
-    settle : [s] after the last perturbation, the episode stops once the final mode has been
-        held this long within :data:`PATH_TOLERANCE` of ``end_target``
+    settle : [s] the episode stops once, after the last perturbation, the robot has been in
+        the final mode with the demonstration's last pose as its target for this long
     on_step : called with the number of control steps done since the last call (progress)
     """
     obs = env.reset()
@@ -174,7 +176,7 @@ def run_episode(
     schedule = _Schedule(env, list(plans), dt)
     hook = _Hook(env) if isinstance(env, CableEnv) else None
     rows: list[tuple] = []
-    final_since = np.inf
+    finished_since = np.inf
     while obs.t < max_time:
         schedule.advance(obs)
         out = controller.step(obs.T_tcp_in_base, obs.wrench_tcp, dt)
@@ -184,9 +186,9 @@ def run_episode(
             hook.update()
         if on_step is not None and len(rows) % 500 == 0:
             on_step(500)
-        final_since = min(final_since, obs.t) if row[2] == n_modes - 1 else np.inf
-        near_end = np.linalg.norm(row[3][:3, 3] - end_target) <= PATH_TOLERANCE
-        if schedule.done and near_end and obs.t - final_since >= settle:
+        finished = schedule.done and controller.follower.finished and row[2] == n_modes - 1
+        finished_since = min(finished_since, obs.t) if finished else np.inf
+        if obs.t - finished_since >= settle:
             break
         obs = env.step(out.pose_target)
     if on_step is not None:
@@ -273,21 +275,21 @@ def _push_force(env: SimEnv, obs: Observation, plan: PerturbationPlan) -> NDArra
 
 
 class _Hook:
-    """The cable drops onto pivot 1 once its straight run from pivot 0 passes over it."""
+    """The cable drops onto pivot 1 once its straight run from pivot 0 passes over it.
+
+    Over it: the route over pivot 1 is at most :data:`HOOK_SLACK` longer than the straight
+    one (the route lengths are equal when the plug, pivot 1 and pivot 0 are in line), so that
+    hooking never yanks the taut cable by more than that.
+    """
 
     def __init__(self, env: CableEnv) -> None:
         mj = env.mujoco
         self.env = env
-        self.p0, self.p1 = np.asarray(env.params.pivot0), np.asarray(env.params.pivot1)
-        self.plug = mj.mj_name2id(env.model, mj.mjtObj.mjOBJ_SITE, "plug")
+        self.routes = [mj.mj_name2id(env.model, mj.mjtObj.mjOBJ_TENDON, n) for n in ("cable0", "cable1")]
 
     def update(self) -> None:
-        if self.env.hooked:
-            return
-        run = self.env.data.site_xpos[self.plug] - self.p0
-        along = float(np.dot(self.p1 - self.p0, run) / np.dot(run, run))
-        miss = np.linalg.norm(self.p0 + along * run - self.p1)
-        if 0.0 < along < 1.0 and miss < HOOK_DISTANCE:
+        straight, over_pivot1 = self.env.data.ten_length[self.routes]
+        if not self.env.hooked and over_pivot1 - straight < HOOK_SLACK:
             self.env.set_hooked(True)
 
 
@@ -326,8 +328,9 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
         ``detection_accuracy`` (fraction of steps where the monitor's mode is the true one),
         ``transition_latency_ms`` (median delay from a true mode change to the monitor's, over
         the changes it caught), ``missed_transitions``, ``task_success``, ``final_mode_held_s``,
-        ``end_error_cm``, ``max_force_n`` and per perturbation its ``recovery_s`` (``None`` when
-        the robot never recovered).
+        ``end_error_cm``, ``max_force_n``, ``force_p99_n`` (the 99th percentile of the force
+        norm, which a single impact does not move), ``episode_s``, and per perturbation its
+        ``max_offset_cm`` from the path and ``recovery_s`` (``None``: never recovered).
     """
     latencies = transition_latencies(log.t, log.true_mode, log.mode)
     recoveries = [recovery_time(log, p) for p in log.perturbations]
@@ -335,6 +338,7 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
     end_error = float(np.linalg.norm(log.positions[-1] - log.end_target))
     success = held >= FINAL_HOLD and end_error <= PATH_TOLERANCE and None not in recoveries
     caught = [x for x in latencies if x is not None]
+    force = np.linalg.norm(log.wrench[:, :3], axis=1)
     return {
         "detection_accuracy": float(np.mean(log.mode == log.true_mode)),
         "transition_latency_ms": float(np.median(caught) * 1e3) if caught else None,
@@ -342,7 +346,8 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
         "task_success": bool(success),
         "final_mode_held_s": held,
         "end_error_cm": 100.0 * end_error,
-        "max_force_n": float(np.max(np.linalg.norm(log.wrench[:, :3], axis=1))),
+        "max_force_n": float(np.max(force)),
+        "force_p99_n": float(np.percentile(force, 99)),
         "episode_s": float(log.t[-1] - log.t[0]),
         "perturbations": [
             {"kind": p.kind, "start_s": p.start, "duration_s": p.duration, "size_m": p.size,
@@ -483,7 +488,10 @@ class TaskSettings:
     """The paper's online settings of a task and the perturbations it is tested with.
 
     force_threshold [N] and window [samples]: the monitor's free-space rule; alpha and
-    alpha_next [N]: the desired force keeping the contact and approaching the next one.
+    alpha_next [N]: the desired force keeping the contact and approaching the next one;
+    advance_timeout [s]: the trajectory follower moves to the next demonstrated pose after
+    this long even when the robot is not within 1 cm of it (the desired force holds it off
+    the demonstrated path by F_d / K, 2.4 cm at 6 N and 250 N/m).
     """
 
     force_threshold: float
@@ -491,16 +499,17 @@ class TaskSettings:
     alpha: float
     alpha_next: float
     perturbations: tuple[PerturbationPlan, ...]
+    advance_timeout: float = 0.1
 
 
 TASKS: dict[str, TaskSettings] = {
-    "cable": TaskSettings(6.0, 8, 12.0, 6.0, CABLE_PERTURBATIONS),
+    "cable": TaskSettings(6.0, 8, 20.0, 8.0, CABLE_PERTURBATIONS),
     "rake": TaskSettings(1.4, 6, 4.0, 6.0, RAKE_PERTURBATIONS),
 }
 #: The controller variants compared: with the desired force F_d, and plain admittance (F_d = 0).
 VARIANTS = {"constraint_aware": True, "plain_admittance": False}
 #: An episode stops here at the latest [s] of simulated time.
-MAX_EPISODE_TIME = 60.0
+MAX_EPISODE_TIME = 120.0
 
 
 @dataclass(frozen=True)
@@ -639,8 +648,55 @@ def _controller(model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings:
                 *, desired_force: bool) -> Any:
     from ..control import ConstraintAwareController
 
-    alpha, alpha_next = (settings.alpha, settings.alpha_next) if desired_force else (0.0, 0.0)
-    return ConstraintAwareController(model, T_model_in_tcp, alpha=alpha, alpha_next=alpha_next)
+    controller = ConstraintAwareController(
+        model, T_model_in_tcp, alpha=settings.alpha, alpha_next=settings.alpha_next,
+        desired_wrench=desired_force, advance_timeout=settings.advance_timeout,
+    )
+    controller.follower = OnwardFollower(controller.follower, model)
+    return controller
+
+
+class OnwardFollower:
+    """A trajectory follower that, at the end of a mode's demonstration, goes on into the next.
+
+    The wrapped follower holds the last demonstrated pose of the current mode. But the next
+    contact was made by moving on: the cable tautens or hooks, the rake touches down, only
+    along the next mode's demonstration; and the desired force alone (alpha_next over the
+    stiffness, about 1-2 cm) does not reach it, while the monitor needs a contact force above
+    its threshold to see the new mode. So once the current mode's last pose is the target,
+    this follows the next mode's demonstration from its start until the monitor reports a
+    mode other than the one whose end was reached.
+
+    Parameters
+    ----------
+    inner : contactlearn.control.TrajectoryFollower
+    model : the task model whose trajectories ``inner`` follows
+    """
+
+    def __init__(self, inner: Any, model: TaskModel) -> None:
+        self.inner = inner
+        self._lengths = [len(mode.trajectory_poses) for mode in model.modes]
+        self._ahead_of: int | None = None
+
+    def target(self, mode: int, position: NDArray[np.float64], dt: float) -> Any:
+        """Object target pose (4, 4) in base; see ``TrajectoryFollower.target``."""
+        if self._ahead_of == mode:
+            return self.inner.target(mode + 1, position, dt)
+        self._ahead_of = None
+        pose = self.inner.target(mode, position, dt)
+        if 0 <= mode < len(self._lengths) - 1 and self._at_end(mode):
+            self._ahead_of = mode
+            self.inner.target(mode + 1, position, dt)
+            self.inner.index = 0  # the demonstration went on from the next mode's start
+        return pose
+
+    @property
+    def finished(self) -> bool:
+        """Whether the target is the last demonstrated pose of the last mode."""
+        return self._at_end(len(self._lengths) - 1)
+
+    def _at_end(self, mode: int) -> bool:
+        return self.inner.mode == mode and self.inner.index == self._lengths[mode] - 1
 
 
 def metrics_document(run: DemoRun, *, wall_s: float | None = None) -> dict[str, Any]:
