@@ -86,7 +86,8 @@ def cable_stream(*, seed: int = 0, tension: float = 12.0, noise: float = 0.3) ->
     rng = np.random.default_rng(seed)
     paths = _cable_paths(300, 1000, 800)
     wrenches, labels = [], []
-    for index, (path, pivot) in enumerate(zip(paths, [None, CABLE_PIVOT_0, CABLE_PIVOT_1])):
+    pivots = [None, CABLE_PIVOT_0, CABLE_PIVOT_1]
+    for index, (path, pivot) in enumerate(zip(paths, pivots, strict=True)):
         force = np.zeros_like(path)
         if pivot is not None:
             inward = pivot - path
@@ -102,7 +103,8 @@ def cable_stream(*, seed: int = 0, tension: float = 12.0, noise: float = 0.3) ->
 def _rake_poses(midpoints: np.ndarray, yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
     """Rake poses with the head edge's midpoint at ``midpoints`` (N, 3), edge along Rz(yaw) x,
     head tilted by ``tilt`` [rad] about the edge."""
-    R = (Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", tilt[:, None])).as_matrix()
+    rotation = Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", tilt[:, None])
+    R = rotation.as_matrix()
     edge_mid = RAKE_EDGE.mean(axis=0)
     return pose_from_rotation_translation(R, midpoints - R @ edge_mid)
 
@@ -156,7 +158,7 @@ def rake_stream(
     up, back = np.array([0.0, 0.0, press]), np.array([0.0, -press, 0.0])
     point_forces = [np.zeros(3), up + friction * back, up + back]
     wrenches, labels = [], []
-    for index, (poses, force) in enumerate(zip(paths, point_forces)):
+    for index, (poses, force) in enumerate(zip(paths, point_forces, strict=True)):
         levers = np.einsum("nij,kj->nki", poses[:, :3, :3], RAKE_EDGE)  # (N, 2, 3)
         torque = np.cross(levers, force).sum(axis=1)
         wrenches.append(np.hstack([np.tile(2 * force, (len(poses), 1)), torque]))
@@ -187,7 +189,7 @@ def bench_update(model: TaskModel, stream: Stream) -> float:
     from contactlearn.monitor import ContactMonitor
 
     monitor = ContactMonitor(model)
-    pairs = list(zip(stream.poses, stream.wrenches))
+    pairs = list(zip(stream.poses, stream.wrenches, strict=True))
     return _median_us(monitor.update, pairs)
 
 
@@ -216,7 +218,7 @@ def bench_controller(model: TaskModel, stream: Stream) -> float:
     T_tcp = stream.poses @ invert_pose(T_object_in_tcp)
     wrench_tcp = wrench_object_to_tcp(stream.wrenches, T_tcp, T_object_in_tcp)
     controller = ConstraintAwareController(model, T_object_in_tcp)
-    steps = [(T, w, 1.0 / RATE) for T, w in zip(T_tcp, wrench_tcp)]
+    steps = [(T, w, 1.0 / RATE) for T, w in zip(T_tcp, wrench_tcp, strict=True)]
     return _median_us(controller.step, steps)
 
 

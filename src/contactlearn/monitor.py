@@ -31,9 +31,10 @@ Decision rule
   force explained by one is explained by both; for two 1-D subspaces it is the angle between the
   force directions — the paper's failure case). ``ambiguous`` is set in contact when it is below
   ``ambiguity_angle``.
-- **Bad samples** (wrong shape, NaN/Inf, stale timestamp, force norm above ``max_force``, pose
-  not rigid) never raise: the estimate is flagged invalid with a reason, the last valid mode is
-  held for ``hold_time`` seconds, then the estimate falls back to free space.
+- **Bad samples** (wrong shape, NaN/Inf, stale timestamp, force norm above ``max_force``,
+  torque norm above ``max_torque``, pose not rigid) never raise: the estimate is flagged invalid
+  with a reason, the last valid mode is held for ``hold_time`` seconds, then the estimate falls
+  back to free space.
 
 Speed: all Jacobians, projections, residuals and subspace angles of a model are one fused
 CasADi ``Function`` built at construction from the types' own ``h`` (nothing re-derived by
@@ -86,7 +87,7 @@ class Estimate(NamedTuple):
         In contact, the two best candidates' force subspaces are nearly parallel.
     angle : float
         Largest principal angle [rad] between those subspaces; NaN with fewer than two
-        constrained modes or on an invalid sample.
+        candidates (see the pose gate) or on an invalid sample.
     force_norm : float
         ``||f||`` [N]; NaN on an invalid sample.
     t : float
@@ -121,16 +122,20 @@ class _Layout:
         return 2 * self.n_modes
 
     @property
-    def rigidity(self) -> int:
+    def torque_norm(self) -> int:
         return 2 * self.n_modes + 1
 
     @property
-    def checksum(self) -> int:
+    def rigidity(self) -> int:
         return 2 * self.n_modes + 2
 
     @property
-    def first_pair(self) -> int:
+    def checksum(self) -> int:
         return 2 * self.n_modes + 3
+
+    @property
+    def first_pair(self) -> int:
+        return 2 * self.n_modes + 4
 
 
 class ContactMonitor:
@@ -160,8 +165,8 @@ class ContactMonitor:
         Principal angle [rad] below which two candidates are flagged ambiguous.
     hold_time : float
         After a bad sample, how long [s] the last valid mode is held before free space.
-    max_force : float
-        Force norm [N] above which a sample is rejected as absurd.
+    max_force, max_torque : float
+        Force norm [N] and torque norm [N m] above which a sample is rejected as absurd.
     rigid_tol : float
         Tolerance on ``R.T R - I`` and the last row of the pose.
     sample_period : float
@@ -181,6 +186,7 @@ class ContactMonitor:
         ambiguity_angle: float = math.radians(10.0),
         hold_time: float = 0.05,
         max_force: float = 1000.0,
+        max_torque: float = 200.0,
         rigid_tol: float = 1e-3,
         sample_period: float = 0.002,
     ) -> None:
@@ -206,6 +212,7 @@ class ContactMonitor:
         self.ambiguity_angle = _non_negative("ambiguity_angle", ambiguity_angle)
         self.hold_time = _non_negative("hold_time", hold_time)
         self.max_force = _positive("max_force", max_force)
+        self.max_torque = _positive("max_torque", max_torque)
         self.rigid_tol = _positive("rigid_tol", rigid_tol)
         self.sample_period = _positive("sample_period", sample_period)
 
@@ -225,6 +232,9 @@ class ContactMonitor:
         buffer.set_res(0, memoryview(self._output))
         self._buffer = buffer  # keeps the buffer alive
         self._chunk = None
+        self._jacobian_views = [
+            self._output[s].reshape(-1, 6) for s in self._layout.jacobian_slices
+        ]
         self._nan_residuals = dict.fromkeys(self.mode_names, math.nan)
         self.reset()
 
@@ -318,8 +328,20 @@ class ContactMonitor:
         Rows are unit vectors in wrench space (zero angular part for position-only modes);
         the free mode has shape (0, 6). Copies, safe to keep.
         """
-        out = self._output
-        return [out[s].reshape(-1, 6).copy() for s in self._layout.jacobian_slices]
+        return [view.copy() for view in self._jacobian_views]
+
+    def jacobian_views(self) -> list[Array]:
+        """As :meth:`jacobians`, but views into the monitor's buffer: no copy, overwritten by
+        the next update (for the control loop)."""
+        return self._jacobian_views
+
+    @property
+    def sample_buffers(self) -> tuple[Array, Array, tuple[slice, ...]]:
+        """The fused function's buffers: input (22,) = [pose (4, 4) row-major, wrench (6,)] of
+        the last sample, its output, and the output slices of each mode's normalized Jacobian
+        rows. For code that chains its own CasADi function after the monitor's (the
+        controller); read only."""
+        return self._input, self._output, self._layout.jacobian_slices
 
     def _advance_clock(self, t: float | None) -> tuple[float, str]:
         if t is None:
@@ -358,6 +380,9 @@ class ContactMonitor:
         force_norm = out[layout.force_norm]
         if force_norm > self.max_force:
             return f"force {force_norm:.4g} N above max_force {self.max_force:.4g} N"
+        torque_norm = out[layout.torque_norm]
+        if torque_norm > self.max_torque:
+            return f"torque {torque_norm:.4g} N m above max_torque {self.max_torque:.4g} N m"
         if out[layout.rigidity] > self.rigid_tol:
             return f"pose: not rigid (|R.T R - I| + |last row| = {out[layout.rigidity]:.3g})"
         return ""
@@ -400,7 +425,9 @@ class ContactMonitor:
         gated = [i for i in self._constrained if values[first_gap + i] <= tolerance]
         return gated or self._constrained
 
-    def _simplest(self, values: list[float], candidates: list[int], best: int, margin: float) -> int:
+    def _simplest(
+        self, values: list[float], candidates: list[int], best: int, margin: float
+    ) -> int:
         """Occam: of the candidates within ``margin`` of the best residual, the one that
         removes the fewest degrees of freedom (a larger force subspace always fits better)."""
         limit = values[best] + margin
@@ -536,10 +563,10 @@ def _fused_function(
     pair_sin2 = [_largest_sin2(bases[a], bases[b], dims[a], dims[b]) for a, b in pairs]
     rigidity = ca.sumsqr(R.T @ R - ca.SX.eye(3)) + ca.sumsqr(T[3, :] - ca.horzcat(0, 0, 0, 1))
     out = ca.vertcat(
-        *residuals, *gaps, ca.norm_2(wrench[:3]), ca.sqrt(rigidity), ca.sum1(x), *pair_sin2,
+        *residuals, *gaps, ca.norm_2(wrench[:3]), ca.norm_2(wrench[3:]), ca.sqrt(rigidity), ca.sum1(x) + sum(residuals), *pair_sin2,
         *jacobian_rows,
     )
-    slices, start = [], 2 * len(residuals) + 3 + len(pairs)
+    slices, start = [], 2 * len(residuals) + 4 + len(pairs)
     for mode in model.modes:
         size = 6 * mode.constraint.n_rows
         slices.append(slice(start, start + size))

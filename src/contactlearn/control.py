@@ -1,0 +1,531 @@
+"""Constraint-aware admittance control: monitor -> trajectory follower -> desired wrench ->
+admittance, one ``step`` per control cycle.
+
+Sign conventions
+----------------
+Wrenches ``F`` are *external*: what the environment exerts on the object/tool, as a wrist F/T
+sensor reads it (a taut cable pulls the plug toward its pivot). The desired wrench ``F_d`` is
+the external wrench the controller wants to feel. The admittance, per TCP axis,
+
+    M e'' + D e' + K e = F_d - F,    e = x_d - x,
+
+is, for a constant target x_d, ``M x'' + D x' = K (x_d - x) + (F - F_d)``: in free space the
+command settles at ``x_d - K^-1 F_d``, and in contact it pushes until ``F = F_d``.
+
+Desired wrench: ``F_d = T_w (J_m^T lam_m alpha + J_next^T lam_next alpha_next)``, with J rows
+normalized, each term scaled to the magnitude alpha [N] (alpha_next for the next mode), and
+``T_w`` mapping from the object origin / base axes to the TCP. ``lam`` is the direction of the
+contact force in the constraint's rows: the environment pushes the object back toward the side
+it came from, so ``lam`` is the mean of ``h`` over the previous mode's demonstrated poses,
+normalized (``+1`` rows when there is none). For a radius ``h = r - ||p - c||`` is positive while
+the cable is slack, so ``F_d`` points to the pivot and the robot pulls outward, keeping the cable
+taut; for the next radius the same term pulls away from its pivot, until the cable hooks.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import expm
+
+from .geometry import invert_pose, wrench_adjoint
+from .model import Mode, TaskModel
+from .monitor import ContactMonitor, Estimate
+
+Array = NDArray[np.float64]
+
+#: The paper's Cartesian stiffness [N/m x3, N m/rad x3].
+PAPER_STIFFNESS = (250.0, 250.0, 550.0, 20.0, 20.0, 20.0)
+#: The paper's desired-wrench magnitudes [N]: (alpha, alpha_next).
+PAPER_ALPHA = {"cable": (12.0, 6.0), "rake": (4.0, 6.0)}
+_INPUT_BOUND = 1e6  # inputs are clipped to this before integration, so the state stays finite
+_ADMITTANCE_INPUTS = 75
+
+
+class AdmittanceController:
+    """Diagonal 6-axis admittance in the TCP frame, exactly discretized at any loop rate.
+
+    Parameters
+    ----------
+    stiffness : (6,) [N/m, N/m, N/m, N m/rad x3]
+        K; the paper's ``[250, 250, 550, 20, 20, 20]`` by default.
+    mass : (6,) [kg x3, kg m^2 x3]
+        M, the virtual inertia.
+    damping : (6,) [N s/m x3, N m s/rad x3], optional
+        D; None: critical damping ``2 sqrt(K M)``.
+    velocity_limit : (6,) [m/s x3, rad/s x3]
+        Never exceeded by the commanded twist, whatever the input.
+    max_dt : float
+        Longer steps [s] are integrated as ``max_dt``.
+
+    Notes
+    -----
+    Each axis is the linear system ``M x'' + D x' + K x = K x_d + u`` with ``u = F - F_d`` held
+    over the step (zero-order hold), advanced by its exact transition matrix ``expm(A dt)``,
+    cached for the last ``dt``. The pose error is taken in the command frame: translation
+    ``R^T (p_d - p)`` and rotation ``vee(skew part of R^T R_d)`` (the rotation vector for small
+    errors, saturating at 90 degrees). The step itself is one CasADi function evaluated in
+    preallocated buffers.
+    """
+
+    def __init__(
+        self,
+        *,
+        stiffness: ArrayLike = PAPER_STIFFNESS,
+        mass: ArrayLike = (5.0, 5.0, 5.0, 0.05, 0.05, 0.05),
+        damping: ArrayLike | None = None,
+        velocity_limit: ArrayLike = (0.25, 0.25, 0.25, 1.0, 1.0, 1.0),
+        max_dt: float = 0.05,
+    ) -> None:
+        self.stiffness = _positive_vector("stiffness", stiffness)
+        self.mass = _positive_vector("mass", mass)
+        self.damping = (
+            2.0 * np.sqrt(self.stiffness * self.mass)
+            if damping is None
+            else _positive_vector("damping", damping, allow_zero=True)
+        )
+        self.velocity_limit = _positive_vector("velocity_limit", velocity_limit)
+        self.max_dt = _positive_scalar("max_dt", max_dt)
+        self._transition_dt = math.nan
+        self._inputs = np.zeros(_ADMITTANCE_INPUTS)
+        self._outputs = np.zeros(22)
+        z = self._inputs
+        self._pose, self._target = z[0:16].reshape(4, 4), z[16:32].reshape(4, 4)
+        self._force, self._force_desired = z[32:38], z[38:44]
+        self._velocity, self._phi, self._dt = z[44:50], z[50:74].reshape(4, 6), z[74:75]
+        function = _admittance_function(self.stiffness, self.velocity_limit)
+        self._buffer, self._evaluate = function.buffer()
+        self._buffer.set_arg(0, memoryview(self._inputs))
+        self._buffer.set_res(0, memoryview(self._outputs))
+        self._started = False
+
+    @property
+    def pose(self) -> Array | None:
+        """Commanded TCP pose (4, 4) in base (a copy), None before :meth:`reset`."""
+        return self._pose.copy() if self._started else None
+
+    @property
+    def velocity(self) -> Array:
+        """Commanded twist (6,) [m/s, rad/s], TCP axes (a copy)."""
+        return self._velocity.copy()
+
+    def reset(self, T_tcp_in_base: ArrayLike | None) -> None:
+        """Start at a pose (4, 4) TCP in base, at rest; None: not started."""
+        self._velocity[:] = 0.0
+        self._started = T_tcp_in_base is not None
+        if self._started:
+            self._pose[...] = np.asarray(T_tcp_in_base, dtype=np.float64)
+
+    def step(
+        self,
+        T_target: ArrayLike,
+        wrench: ArrayLike,
+        dt: float,
+        wrench_desired: ArrayLike | None = None,
+    ) -> Array:
+        """Advance by ``dt`` and return the commanded pose.
+
+        Parameters
+        ----------
+        T_target : (4, 4) x_d, TCP in base frame [m]
+        wrench : (6,) [N, N m] F, external wrench at the TCP, TCP axes
+        dt : float
+            Step [s]; non-finite or <= 0: no motion; above ``max_dt``: ``max_dt``.
+        wrench_desired : (6,) [N, N m], optional
+            F_d at the TCP, TCP axes (default 0).
+
+        Returns
+        -------
+        (4, 4) commanded TCP pose in base (a copy). A non-finite or malformed target holds
+        the pose; a non-finite or malformed wrench counts as zero.
+        """
+        if not self._started:
+            msg = "AdmittanceController.step: call reset(T_tcp_in_base) first"
+            raise RuntimeError(msg)
+        dt = _usable_dt(dt)
+        if dt == 0.0:
+            return self._pose.copy()
+        dt = min(dt, self.max_dt)
+        if dt != self._transition_dt:
+            self._phi[...] = _transition(self.stiffness, self.mass, self.damping, dt)
+            self._transition_dt = dt
+            self._dt[0] = dt
+        _assign(self._target, T_target, self._pose)
+        _assign(self._force, wrench, 0.0)
+        _assign(self._force_desired, 0.0 if wrench_desired is None else wrench_desired, 0.0)
+        self._evaluate()
+        out = self._outputs
+        self._pose.flat[:] = out[:16]
+        self._velocity[:] = out[16:]
+        return self._pose.copy()
+
+
+class TrajectoryFollower:
+    """Target the demonstrated poses of the current mode, one after another.
+
+    After a mode change the target is the mode's demonstrated pose closest to the object;
+    it advances to the next one when the object is within ``advance_distance`` [m] of it, or
+    after ``advance_timeout`` [s]; the last pose is held.
+    """
+
+    def __init__(
+        self, modes: tuple[Mode, ...], *, advance_distance: float = 0.01,
+        advance_timeout: float = 1.0,
+    ) -> None:
+        self._positions = [m.trajectory_poses[:, :3, 3].copy() for m in modes]
+        self._poses = [m.trajectory_poses for m in modes]
+        self.advance_distance = _positive_scalar("advance_distance", advance_distance)
+        self.advance_timeout = _positive_scalar("advance_timeout", advance_timeout)
+        self.mode = -1
+        self.index = 0
+        self._elapsed = 0.0
+
+    def target(self, mode: int, position: Array, dt: float) -> Array | None:
+        """Object target pose (4, 4) in base for ``mode`` given the object position (3,) [m];
+        None for a mode without a demonstrated trajectory."""
+        positions = self._positions[mode] if mode >= 0 else None
+        if positions is None or len(positions) == 0:
+            return None
+        if mode != self.mode:
+            self.mode, self._elapsed = mode, 0.0
+            self.index = int(np.argmin(np.sum((positions - position) ** 2, axis=1)))
+        self._elapsed += dt
+        last = len(positions) - 1
+        while self.index < last and (
+            self._elapsed > self.advance_timeout
+            or _distance(positions[self.index], position) < self.advance_distance
+        ):
+            self.index += 1
+            self._elapsed = 0.0
+        return self._poses[mode][self.index]
+
+
+class ControlOutput(NamedTuple):
+    """One control cycle's result.
+
+    Attributes
+    ----------
+    pose_target : (4, 4) ndarray or None
+        Commanded TCP pose in base [m]; None until a valid TCP pose has been seen.
+    wrench_target : (6,) ndarray
+        Desired external wrench F_d at the TCP, TCP axes [N, N m], within the wrench limit.
+    mode : str
+        The monitor's mode.
+    estimate : Estimate
+        The monitor's full answer.
+    """
+
+    pose_target: Array | None
+    wrench_target: Array
+    mode: str
+    estimate: Estimate
+
+
+class ConstraintAwareController:
+    """Monitor, trajectory follower, desired wrench and admittance, tied together.
+
+    Parameters
+    ----------
+    model : TaskModel
+    T_object_in_tcp : (4, 4)
+        Object pose in the TCP frame (``T_object_in_base = T_tcp_in_base @ T_object_in_tcp``).
+    alpha, alpha_next : float
+        Magnitudes [N] of the keep-contact and approach-next terms (paper: 12 and 6 for the
+        cable, 4 and 6 for the rake; see :data:`PAPER_ALPHA`).
+    desired_wrench : bool
+        False: ``F_d = 0`` (plain admittance along the demonstrations; the ablation).
+    wrench_limit : (6,) [N x3, N m x3]
+        Bound on every component of the commanded wrench.
+    admittance : AdmittanceController, optional
+        Default: the paper's stiffness, critically damped.
+    monitor : ContactMonitor, optional
+        Default: ``ContactMonitor(model)``.
+    advance_distance, advance_timeout : float
+        Trajectory following, see :class:`TrajectoryFollower`.
+    """
+
+    def __init__(
+        self,
+        model: TaskModel,
+        T_object_in_tcp: ArrayLike,
+        *,
+        alpha: float = 12.0,
+        alpha_next: float = 6.0,
+        desired_wrench: bool = True,
+        wrench_limit: ArrayLike = (40.0, 40.0, 40.0, 4.0, 4.0, 4.0),
+        admittance: AdmittanceController | None = None,
+        monitor: ContactMonitor | None = None,
+        advance_distance: float = 0.01,
+        advance_timeout: float = 1.0,
+    ) -> None:
+        self.monitor = ContactMonitor(model) if monitor is None else monitor
+        if self.monitor.model is not model:
+            msg = "monitor: expected a ContactMonitor built on the same model"
+            raise ValueError(msg)
+        self.model = model
+        T = np.array(T_object_in_tcp, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            msg = f"T_object_in_tcp: expected a finite (4, 4) transform, got shape {T.shape}"
+            raise ValueError(msg)
+        self.T_object_in_tcp = T
+        self._T_tcp_in_object = invert_pose(T)
+        self._object_to_tcp = wrench_adjoint(T)  # object origin/axes -> TCP origin/axes
+        self.alpha = _non_negative_scalar("alpha", alpha)
+        self.alpha_next = _non_negative_scalar("alpha_next", alpha_next)
+        self.desired_wrench = bool(desired_wrench)
+        self.wrench_limit = _positive_vector("wrench_limit", wrench_limit)
+        self.admittance = AdmittanceController() if admittance is None else admittance
+        self.follower = TrajectoryFollower(
+            model.modes, advance_distance=advance_distance, advance_timeout=advance_timeout
+        )
+        directions = [_contact_direction(model.modes, i) for i in range(len(model.modes))]
+        self._magnitudes = np.zeros(len(model.modes))
+        self._magnitude_rows = _magnitude_rows(directions, self.alpha, self.alpha_next)
+        self._wrench_desired = np.zeros(6)
+        monitor_input, monitor_output, slices = self.monitor.sample_buffers
+        function = _desired_wrench_function(
+            monitor_output.size, slices, directions, self._object_to_tcp, self.wrench_limit
+        )
+        self._buffer, self._evaluate_wrench = function.buffer()
+        for i, array in enumerate((monitor_output, monitor_input, self._magnitudes)):
+            self._buffer.set_arg(i, memoryview(array))
+        self._buffer.set_res(0, memoryview(self._wrench_desired))
+        self._zero_wrench = np.zeros(6)
+
+    def reset(self) -> None:
+        """Forget the monitor's history, the follower's target and the command."""
+        self.monitor.reset()
+        self.follower = TrajectoryFollower(
+            self.model.modes,
+            advance_distance=self.follower.advance_distance,
+            advance_timeout=self.follower.advance_timeout,
+        )
+        self.admittance.reset(None)
+
+    def step(self, T_tcp_in_base: ArrayLike, wrench_tcp: ArrayLike, dt: float) -> ControlOutput:
+        """One control cycle; never raises on a bad sample.
+
+        Parameters
+        ----------
+        T_tcp_in_base : (4, 4) measured TCP pose in base [m]
+        wrench_tcp : (6,) [N, N m] measured external wrench at the TCP, TCP axes
+        dt : float
+            Time since the previous step [s].
+
+        Returns
+        -------
+        ControlOutput
+            On a bad sample (see :class:`ContactMonitor`) the force terms are dropped for
+            that cycle: the command springs toward the current target, within the limits.
+        """
+        estimate = self.monitor.update_tcp(T_tcp_in_base, wrench_tcp, self.T_object_in_tcp)
+        admittance = self.admittance
+        if admittance.pose is None:
+            if not estimate.valid:
+                return ControlOutput(None, self._zero_wrench.copy(), estimate.mode, estimate)
+            admittance.reset(T_tcp_in_base)
+        command = admittance.pose
+        T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64) if estimate.valid else command
+        T_object = T_tcp @ self.T_object_in_tcp
+        target = self._tcp_target(estimate.mode_index, T_object, command, _usable_dt(dt))
+        if estimate.valid:
+            wrench_d = self._desired_wrench(estimate.mode_index)
+            wrench = wrench_tcp
+        else:
+            wrench_d = wrench = self._zero_wrench
+        pose = admittance.step(target, wrench, dt, wrench_d)
+        return ControlOutput(pose, wrench_d, estimate.mode, estimate)
+
+    def _tcp_target(self, mode: int, T_object: Array, command: Array, dt: float) -> Array:
+        """TCP target (4, 4) in base: the follower's object target, or the command itself."""
+        object_target = self.follower.target(mode, T_object[:3, 3], dt)
+        if object_target is None:
+            return command
+        target = object_target @ self._T_tcp_in_object
+        if self.model.pose_kind == "position":  # demonstrated orientation unknown: keep ours
+            target = target.copy()
+            target[:3, :3] = command[:3, :3]
+            target[:3, 3] = object_target[:3, 3] - command[:3, :3] @ self.T_object_in_tcp[:3, 3]
+        return target
+
+    def _desired_wrench(self, mode: int) -> Array:
+        """F_d (6,) at the TCP, TCP axes [N, N m], within ``wrench_limit``, for the sample the
+        monitor evaluated last."""
+        if not self.desired_wrench:
+            return self._zero_wrench.copy()
+        self._magnitudes[:] = self._magnitude_rows[mode]
+        self._evaluate_wrench()
+        return self._wrench_desired.copy()
+
+
+# --- helpers ---------------------------------------------------------------------------------
+
+
+def _transition(stiffness: Array, mass: Array, damping: Array, dt: float) -> Array:
+    """Per-axis exact transition matrices expm(A dt), entries (4, 6): [[p0, p1], [p2, p3]]."""
+    A = np.zeros((6, 2, 2))
+    A[:, 0, 1] = 1.0
+    A[:, 1, 0] = -stiffness / mass
+    A[:, 1, 1] = -damping / mass
+    return expm(A * dt).reshape(6, 4).T
+
+
+def _assign(slot: Array, value: ArrayLike, fallback: ArrayLike) -> None:
+    """Copy ``value`` into ``slot``; ``fallback`` when it has another shape or is not finite."""
+    try:
+        slot[...] = value
+        if slot.shape == np.shape(value) and math.isfinite(float(slot.sum())):
+            return
+    except (TypeError, ValueError):
+        pass
+    slot[...] = fallback
+
+
+def _admittance_function(stiffness: Array, velocity_limit: Array) -> ca.Function:
+    """``z (75,) -> [pose (16,), velocity (6,)]``: one exact admittance step (see the class).
+
+    z = [pose (16, row-major), target (16), F (6), F_d (6), velocity (6), phi (4 x 6), dt].
+    """
+    z = ca.SX.sym("z", _ADMITTANCE_INPUTS)
+    T, T_d = ca.reshape(z[0:16], 4, 4).T, ca.reshape(z[16:32], 4, 4).T
+    force, force_d, velocity, dt = z[32:38], z[38:44], z[44:50], z[74]
+    phi = [z[50 + 6 * k : 56 + 6 * k] for k in range(4)]
+    R, p = T[:3, :3], T[:3, 3]
+    R_e = R.T @ T_d[:3, :3]
+    rotation = 0.5 * ca.vertcat(R_e[2, 1] - R_e[1, 2], R_e[0, 2] - R_e[2, 0], R_e[1, 0] - R_e[0, 1])
+    error = _clip(ca.vertcat(R.T @ (T_d[:3, 3] - p), rotation), 1e3)
+    u = _clip(force - force_d, _INPUT_BOUND)
+    y0 = -error - u / ca.DM(stiffness)  # deviation from this step's equilibrium, x = 0 now
+    y1 = phi[0] * y0 + phi[1] * velocity
+    limit = ca.DM(velocity_limit)
+    velocity_next = ca.fmin(ca.fmax(phi[2] * y0 + phi[3] * velocity, -limit), limit)
+    delta = ca.fmin(ca.fmax(y1 - y0, -limit * dt), limit * dt)
+    T_next = ca.vertcat(
+        ca.horzcat(R @ _exp_rotation(delta[3:]), p + R @ delta[:3]), ca.DM([[0, 0, 0, 1]])
+    )
+    out = ca.vertcat(ca.reshape(T_next.T, 16, 1), velocity_next)
+    return ca.Function("admittance_step", [z], [out], ["z"], ["out"])
+
+
+def _exp_rotation(w: ca.SX) -> ca.SX:
+    """Rodrigues: the rotation matrix of a rotation vector w (3,) [rad]."""
+    angle2 = ca.sumsqr(w)
+    angle = ca.sqrt(angle2)
+    small = angle < 1e-6
+    a = ca.if_else(small, 1.0 - angle2 / 6.0, ca.sin(angle) / angle)
+    b = ca.if_else(small, 0.5 - angle2 / 24.0, (1.0 - ca.cos(angle)) / angle2)
+    W = ca.vertcat(
+        ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0)
+    )
+    return ca.SX.eye(3) + a * W + b * (W @ W)
+
+
+def _clip(x: ca.SX, bound: float) -> ca.SX:
+    return ca.fmin(ca.fmax(x, -bound), bound)
+
+
+def _magnitude_rows(
+    directions: list[Array | None], alpha: float, alpha_next: float
+) -> list[Array]:
+    """Per current mode m (index -1 included, as the last row), the magnitude [N] of each
+    mode's term: alpha for m, alpha_next for m + 1, 0 elsewhere or for a mode without rows."""
+    n = len(directions)
+    rows = []
+    for mode in [*range(n), -1]:
+        row = np.zeros(n)
+        for index, magnitude in ((mode, alpha), (mode + 1, alpha_next)):
+            if 0 <= index < n and directions[index] is not None and (mode >= 0 or index == 0):
+                row[index] = magnitude
+        rows.append(row)
+    return rows
+
+
+def _desired_wrench_function(
+    output_size: int,
+    slices: tuple[slice, ...],
+    directions: list[Array | None],
+    object_to_tcp: Array,
+    wrench_limit: Array,
+) -> ca.Function:
+    """``(monitor output, monitor input (22,), magnitudes (M,)) -> F_d (6,)`` at the TCP.
+
+    Each mode's term is ``J^T lam`` (normalized rows from the monitor) scaled to unit norm
+    and then to its magnitude; the sum, at the object origin in base axes, is rotated into
+    object axes and moved to the TCP by the constant wrench adjoint, then clipped.
+    """
+    out = ca.SX.sym("monitor_out", output_size)
+    x = ca.SX.sym("monitor_in", 22)
+    magnitudes = ca.SX.sym("magnitudes", len(directions))
+    total = ca.SX.zeros(6, 1)
+    for index, (rows, direction) in enumerate(zip(slices, directions, strict=True)):
+        if direction is None:
+            continue
+        J = ca.reshape(out[rows], 6, len(direction))  # columns = normalized rows of J
+        wrench = J @ ca.DM(direction)
+        norm = ca.norm_2(wrench)
+        total += magnitudes[index] * ca.if_else(norm > 1e-9, wrench / norm, ca.SX.zeros(6, 1))
+    R = ca.reshape(x[:16], 4, 4).T[:3, :3]
+    local = ca.vertcat(R.T @ total[:3], R.T @ total[3:])
+    wrench_tcp = ca.DM(object_to_tcp) @ local
+    limit = ca.DM(wrench_limit)
+    clipped = ca.fmin(ca.fmax(wrench_tcp, -limit), limit)
+    return ca.Function("desired_wrench", [out, x, magnitudes], [clipped])
+
+
+def _contact_direction(modes: tuple[Mode, ...], index: int) -> Array | None:
+    """lam (n_rows,): unit direction of the contact force in the mode's rows (see module doc)."""
+    cls = modes[index].constraint
+    if cls.n_rows == 0:
+        return None
+    direction = np.ones(cls.n_rows)
+    if index > 0 and len(modes[index - 1].trajectory_poses):
+        h = cls.residuals(modes[index].params, modes[index - 1].trajectory_poses)
+        mean = h.mean(axis=0)
+        if np.all(np.isfinite(mean)) and np.linalg.norm(mean) > 1e-9:
+            direction = mean
+    return direction / np.linalg.norm(direction)
+
+
+def _usable_dt(dt: float) -> float:
+    """``dt`` as a float [s], or 0.0 when it is not a finite positive number."""
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        return 0.0
+    return dt if math.isfinite(dt) and dt > 0.0 else 0.0
+
+
+def _distance(a: Array, b: Array) -> float:
+    d = a - b
+    return math.sqrt(float(d @ d))
+
+
+def _positive_vector(name: str, value: ArrayLike, *, allow_zero: bool = False) -> Array:
+    try:
+        array = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        array = np.full(0, np.nan)
+    low_ok = np.all(array >= 0) if allow_zero else np.all(array > 0)
+    if array.shape != (6,) or not np.all(np.isfinite(array)) or not low_ok:
+        bound = ">= 0" if allow_zero else "> 0"
+        msg = f"{name}: expected 6 finite numbers {bound}, got {value!r}"
+        raise ValueError(msg)
+    return array
+
+
+def _positive_scalar(name: str, value: float) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        msg = f"{name}: expected a positive number, got {value!r}"
+        raise ValueError(msg)
+    return float(value)
+
+
+def _non_negative_scalar(name: str, value: float) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        msg = f"{name}: expected a number >= 0, got {value!r}"
+        raise ValueError(msg)
+    return float(value)
