@@ -15,11 +15,15 @@ command settles at ``x_d - K^-1 F_d``, and in contact it pushes until ``F = F_d`
 Desired wrench: ``F_d = T_w (J_m^T lam_m alpha + J_next^T lam_next alpha_next)``, with J rows
 normalized, each term scaled to the magnitude alpha [N] (alpha_next for the next mode), and
 ``T_w`` mapping from the object origin / base axes to the TCP. ``lam`` is the direction of the
-contact force in the constraint's rows: the environment pushes the object back toward the side
-it came from, so ``lam`` is the mean of ``h`` over the previous mode's demonstrated poses,
-normalized (``+1`` rows when there is none). For a radius ``h = r - ||p - c||`` is positive while
-the cable is slack, so ``F_d`` points to the pivot and the robot pulls outward, keeping the cable
-taut; for the next radius the same term pulls away from its pivot, until the cable hooks.
+mode's contact force in its constraint rows, so the robot moves against it (by ``-K^-1 F_d``)
+and holds the contact, or makes it before it is there:
+
+- a cable (:data:`TENSION_TYPES`) always pulls toward its pivot: for ``h = r - ||p - c||``
+  (slack side h >= 0), ``lam = +1``: the robot pulls outward, keeping the cable taut around the
+  current pivot and pre-tensioning it for the next one, as in the paper;
+- a surface pushes the object back to the side it came from: ``lam`` is the mean of ``h`` over
+  the previous mode's demonstrated poses, normalized (``+1`` rows when there is none): the
+  robot presses down onto the table, and toward the border.
 """
 
 from __future__ import annotations
@@ -42,6 +46,10 @@ Array = NDArray[np.float64]
 PAPER_STIFFNESS = (250.0, 250.0, 550.0, 20.0, 20.0, 20.0)
 #: The paper's desired-wrench magnitudes [N]: (alpha, alpha_next).
 PAPER_ALPHA = {"cable": (12.0, 6.0), "rake": (4.0, 6.0)}
+#: Constraint types whose contact force is a tension toward the feasible side h >= 0 by
+#: definition (the radius: a cable, slack inside its sphere), however it was approached; the
+#: others push back toward the side they were approached from.
+TENSION_TYPES = frozenset({"radius"})
 _INPUT_BOUND = 1e6  # inputs are clipped to this before integration, so the state stays finite
 _ADMITTANCE_INPUTS = 75
 
@@ -154,9 +162,10 @@ class AdmittanceController:
             self._phi[...] = _transition(self.stiffness, self.mass, self.damping, dt)
             self._transition_dt = dt
             self._dt[0] = dt
-        _assign(self._target, T_target, self._pose)
-        _assign(self._force, wrench, 0.0)
-        _assign(self._force_desired, 0.0 if wrench_desired is None else wrench_desired, 0.0)
+        with np.errstate(all="ignore"):  # overflowing sums just mark the input non-finite
+            _assign(self._target, T_target, self._pose)
+            _assign(self._force, wrench, 0.0)
+            _assign(self._force_desired, 0.0 if wrench_desired is None else wrench_desired, 0.0)
         self._evaluate()
         out = self._outputs
         self._pose.flat[:] = out[:16]
@@ -282,9 +291,10 @@ class ConstraintAwareController:
         self.follower = TrajectoryFollower(
             model.modes, advance_distance=advance_distance, advance_timeout=advance_timeout
         )
-        directions = [_contact_direction(model.modes, i) for i in range(len(model.modes))]
-        self._magnitudes = np.zeros(len(model.modes))
-        self._magnitude_rows = _magnitude_rows(directions, self.alpha, self.alpha_next)
+        n = len(model.modes)
+        directions = [_contact_direction(model.modes, i) for i in range(n)]
+        self._magnitudes = np.zeros(n)
+        self._magnitude_rows = _magnitude_rows(n, self.alpha, self.alpha_next)
         self._wrench_desired = np.zeros(6)
         monitor_input, monitor_output, slices = self.monitor.sample_buffers
         function = _desired_wrench_function(
@@ -428,18 +438,16 @@ def _clip(x: ca.SX, bound: float) -> ca.SX:
     return ca.fmin(ca.fmax(x, -bound), bound)
 
 
-def _magnitude_rows(
-    directions: list[Array | None], alpha: float, alpha_next: float
-) -> list[Array]:
-    """Per current mode m (index -1 included, as the last row), the magnitude [N] of each
-    mode's term: alpha for m, alpha_next for m + 1, 0 elsewhere or for a mode without rows."""
-    n = len(directions)
+def _magnitude_rows(n: int, alpha: float, alpha_next: float) -> list[Array]:
+    """Per current mode m (index -1, the model's missing free space, as the last row): the
+    magnitude [N] of each mode's term: alpha for m, alpha_next for m + 1, 0 elsewhere."""
     rows = []
     for mode in [*range(n), -1]:
         row = np.zeros(n)
-        for index, magnitude in ((mode, alpha), (mode + 1, alpha_next)):
-            if 0 <= index < n and directions[index] is not None and (mode >= 0 or index == 0):
-                row[index] = magnitude
+        if mode >= 0:
+            row[mode] = alpha
+        if mode + 1 < n:
+            row[mode + 1] = alpha_next
         rows.append(row)
     return rows
 
@@ -477,15 +485,20 @@ def _desired_wrench_function(
 
 
 def _contact_direction(modes: tuple[Mode, ...], index: int) -> Array | None:
-    """lam (n_rows,): unit direction of the contact force in the mode's rows (see module doc)."""
+    """lam (n_rows,): unit direction of the mode's contact force in its constraint rows.
+
+    A cable (:data:`TENSION_TYPES`) pulls toward its pivot: +1, its slack side being h >= 0.
+    A surface pushes the object back to the side it came from: the mean of h over the previous
+    mode's demonstrated poses, normalized (+1 rows when there is none).
+    """
     cls = modes[index].constraint
     if cls.n_rows == 0:
         return None
     direction = np.ones(cls.n_rows)
-    if index > 0 and len(modes[index - 1].trajectory_poses):
-        h = cls.residuals(modes[index].params, modes[index - 1].trajectory_poses)
-        mean = h.mean(axis=0)
-        if np.all(np.isfinite(mean)) and np.linalg.norm(mean) > 1e-9:
+    if modes[index].constraint_type not in TENSION_TYPES and index > 0:
+        previous = modes[index - 1].trajectory_poses
+        mean = cls.residuals(modes[index].params, previous).mean(axis=0) if len(previous) else None
+        if mean is not None and np.all(np.isfinite(mean)) and np.linalg.norm(mean) > 1e-9:
             direction = mean
     return direction / np.linalg.norm(direction)
 

@@ -32,9 +32,9 @@ Decision rule
   force directions — the paper's failure case). ``ambiguous`` is set in contact when it is below
   ``ambiguity_angle``.
 - **Bad samples** (wrong shape, NaN/Inf, stale timestamp, force norm above ``max_force``,
-  torque norm above ``max_torque``, pose not rigid) never raise: the estimate is flagged invalid
-  with a reason, the last valid mode is held for ``hold_time`` seconds, then the estimate falls
-  back to free space.
+  torque norm above ``max_torque``, pose not rigid or farther than ``max_distance``) never
+  raise: the estimate is flagged invalid with a reason, the last valid mode is held for
+  ``hold_time`` seconds, then the estimate falls back to free space.
 
 Speed: all Jacobians, projections, residuals and subspace angles of a model are one fused
 CasADi ``Function`` built at construction from the types' own ``h`` (nothing re-derived by
@@ -130,12 +130,16 @@ class _Layout:
         return 2 * self.n_modes + 2
 
     @property
-    def checksum(self) -> int:
+    def position_norm(self) -> int:
         return 2 * self.n_modes + 3
 
     @property
-    def first_pair(self) -> int:
+    def checksum(self) -> int:
         return 2 * self.n_modes + 4
+
+    @property
+    def first_pair(self) -> int:
+        return 2 * self.n_modes + 5
 
 
 class ContactMonitor:
@@ -167,6 +171,8 @@ class ContactMonitor:
         After a bad sample, how long [s] the last valid mode is held before free space.
     max_force, max_torque : float
         Force norm [N] and torque norm [N m] above which a sample is rejected as absurd.
+    max_distance : float
+        Distance [m] of the object from the base above which a pose is rejected as absurd.
     rigid_tol : float
         Tolerance on ``R.T R - I`` and the last row of the pose.
     sample_period : float
@@ -187,6 +193,7 @@ class ContactMonitor:
         hold_time: float = 0.05,
         max_force: float = 1000.0,
         max_torque: float = 200.0,
+        max_distance: float = 100.0,
         rigid_tol: float = 1e-3,
         sample_period: float = 0.002,
     ) -> None:
@@ -213,6 +220,7 @@ class ContactMonitor:
         self.hold_time = _non_negative("hold_time", hold_time)
         self.max_force = _positive("max_force", max_force)
         self.max_torque = _positive("max_torque", max_torque)
+        self.max_distance = _positive("max_distance", max_distance)
         self.rigid_tol = _positive("rigid_tol", rigid_tol)
         self.sample_period = _positive("sample_period", sample_period)
 
@@ -301,10 +309,11 @@ class ContactMonitor:
             T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64)
             wrench = np.asarray(wrench_tcp, dtype=np.float64)
             T_object, adjoint = self._object_transform(T_object_in_tcp)
-            pose = T_tcp @ T_object
-            local = adjoint @ wrench  # at the object origin, object axes
-            R = pose[:3, :3]
-            wrench_object = np.concatenate([R @ local[:3], R @ local[3:]])
+            with np.errstate(all="ignore"):  # overflow and NaN are caught by update
+                pose = T_tcp @ T_object
+                local = adjoint @ wrench  # at the object origin, object axes
+                R = pose[:3, :3]
+                wrench_object = np.concatenate([R @ local[:3], R @ local[3:]])
         except (TypeError, ValueError) as error:
             return self._invalid(self._advance_clock(t)[0], f"bad TCP sample ({error})")
         return self.update(pose, wrench_object, t=t)
@@ -383,6 +392,9 @@ class ContactMonitor:
         torque_norm = out[layout.torque_norm]
         if torque_norm > self.max_torque:
             return f"torque {torque_norm:.4g} N m above max_torque {self.max_torque:.4g} N m"
+        if out[layout.position_norm] > self.max_distance:
+            distance = out[layout.position_norm]
+            return f"pose: {distance:.4g} m from the base, above max_distance {self.max_distance} m"
         if out[layout.rigidity] > self.rigid_tol:
             return f"pose: not rigid (|R.T R - I| + |last row| = {out[layout.rigidity]:.3g})"
         return ""
@@ -563,10 +575,17 @@ def _fused_function(
     pair_sin2 = [_largest_sin2(bases[a], bases[b], dims[a], dims[b]) for a, b in pairs]
     rigidity = ca.sumsqr(R.T @ R - ca.SX.eye(3)) + ca.sumsqr(T[3, :] - ca.horzcat(0, 0, 0, 1))
     out = ca.vertcat(
-        *residuals, *gaps, ca.norm_2(wrench[:3]), ca.norm_2(wrench[3:]), ca.sqrt(rigidity), ca.sum1(x) + sum(residuals), *pair_sin2,
+        *residuals,
+        *gaps,
+        ca.norm_2(wrench[:3]),
+        ca.norm_2(wrench[3:]),
+        ca.sqrt(rigidity),
+        ca.norm_2(p),
+        ca.sum1(x) + sum(residuals),
+        *pair_sin2,
         *jacobian_rows,
     )
-    slices, start = [], 2 * len(residuals) + 4 + len(pairs)
+    slices, start = [], 2 * len(residuals) + 5 + len(pairs)
     for mode in model.modes:
         size = 6 * mode.constraint.n_rows
         slices.append(slice(start, start + size))

@@ -1,0 +1,301 @@
+"""Admittance against its analytic response, limits under arbitrary input, desired-wrench signs,
+trajectory following, and a closed loop against a simulated cable."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation
+
+from contactlearn import geometry as g
+from contactlearn.control import (
+    PAPER_ALPHA,
+    AdmittanceController,
+    ConstraintAwareController,
+    TrajectoryFollower,
+)
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+from bench_online import (  # noqa: E402
+    CABLE_PIVOT_0,
+    CABLE_PIVOT_1,
+    CABLE_RADIUS_0,
+    cable_model,
+    rake_model,
+    rake_stream,
+)
+
+T_OBJECT_IN_TCP = g.pose_from_rotation_translation(
+    Rotation.from_rotvec([0.0, 0.2, 0.0]).as_matrix(), [0.0, 0.01, 0.12]
+)
+
+
+def critically_damped_step(amplitude, omega, t):
+    return amplitude * (1.0 - (1.0 + omega * t) * np.exp(-omega * t))
+
+
+def run_admittance(controller, start, target, wrench, dt, steps):
+    controller.reset(start)
+    return np.array([controller.step(target, wrench, dt) for _ in range(steps)])
+
+
+# --- admittance ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.002, 0.004])
+def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
+    adm = AdmittanceController()
+    start = g.pose_from_rotation_translation(Rotation.from_rotvec([0.3, 0, 0.5]).as_matrix(),
+                                             [0.1, 0.2, 0.3])
+    offset = np.array([0.05, 0.0, 0.0])  # along the TCP's own x axis
+    target = start.copy()
+    target[:3, 3] += start[:3, :3] @ offset
+    poses = run_admittance(adm, start, target, np.zeros(6), dt, int(1.0 / dt))
+    t = dt * np.arange(1, len(poses) + 1)
+    local = np.einsum("ji,nj->ni", start[:3, :3], poses[:, :3, 3] - start[:3, 3])
+    omega = math.sqrt(250.0 / 5.0)
+    assert np.allclose(local[:, 0], critically_damped_step(0.05, omega, t), atol=1e-9)
+    assert np.allclose(local[:, 1:], 0.0, atol=1e-12)
+
+
+def test_admittance_underdamped_and_force_responses():
+    zeta, K, M = 0.2, 250.0, 5.0
+    D = 2 * zeta * math.sqrt(K * M)
+    adm = AdmittanceController(damping=[D, D, D, 1.0, 1.0, 1.0])
+    target = g.pose_from_rotation_translation(np.eye(3), [0.02, 0.0, 0.0])
+    x = run_admittance(adm, np.eye(4), target, np.zeros(6), 0.002, 500)[:, 0, 3]
+    t = 0.002 * np.arange(1, 501)
+    w = math.sqrt(K / M)
+    wd = w * math.sqrt(1 - zeta**2)
+    decay = np.exp(-zeta * w * t)
+    analytic = 0.02 * (1 - decay * (np.cos(wd * t) + zeta * w / wd * np.sin(wd * t)))
+    assert np.allclose(x, analytic, atol=1e-9)
+    # An external push of 5 N along y gives way by F/K = 2 cm, critically damped.
+    y = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0],
+                       0.002, 1000)[:, 1, 3]
+    assert np.allclose(y, critically_damped_step(5.0 / 250.0, w, 0.002 * np.arange(1, 1001)),
+                       atol=1e-9)
+
+
+def test_admittance_rotation_follows_analytic_response_for_small_angles():
+    target = g.pose_from_rotation_translation(Rotation.from_rotvec([0, 0, 0.01]).as_matrix(),
+                                              np.zeros(3))
+    poses = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 300)
+    angle = Rotation.from_matrix(poses[:, :3, :3]).as_rotvec()[:, 2]
+    t = 0.002 * np.arange(1, 301)
+    assert np.allclose(angle, critically_damped_step(0.01, math.sqrt(20 / 0.05), t), atol=1e-7)
+
+
+def test_admittance_desired_wrench_offsets_the_equilibrium():
+    F_d = np.array([0.0, 0.0, -11.0, 0.0, 0.0, 0.0])
+    z = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), np.zeros(6), 0.002, 2000)
+    adm = AdmittanceController()
+    adm.reset(np.eye(4))
+    for _ in range(2000):
+        z = adm.step(np.eye(4), np.zeros(6), 0.002, F_d)
+    assert z[2, 3] == pytest.approx(11.0 / 550.0, abs=1e-9)  # x = x_d - K^-1 F_d
+
+
+def test_admittance_construction_errors():
+    with pytest.raises(ValueError, match=r"stiffness: expected 6 finite numbers > 0"):
+        AdmittanceController(stiffness=[1, 2, 3])
+    with pytest.raises(ValueError, match=r"mass: expected 6 finite numbers > 0"):
+        AdmittanceController(mass=[1, 1, 1, 1, 1, 0])
+    with pytest.raises(RuntimeError, match=r"call reset"):
+        AdmittanceController().step(np.eye(4), np.zeros(6), 0.002)
+
+
+# --- limits under arbitrary input ------------------------------------------------------------
+
+anything = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e3, 1e3),
+)
+wrenches = arrays(np.float64, 6, elements=anything)
+dts = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(1e-4, 0.1))
+
+
+@st.composite
+def targets(draw):
+    kind = draw(st.sampled_from(["pose", "junk", "shape"]))
+    if kind == "shape":
+        return np.eye(3)
+    offset = draw(arrays(np.float64, 3, elements=anything))
+    rotvec = draw(arrays(np.float64, 3, elements=st.floats(-4, 4)))
+    T = g.pose_from_rotation_translation(Rotation.from_rotvec(rotvec).as_matrix(), offset)
+    if kind == "junk":
+        T[draw(st.integers(0, 3)), draw(st.integers(0, 3))] = draw(anything)
+    return T
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(targets(), wrenches, wrenches, dts), min_size=1, max_size=6))
+def test_admittance_limits_hold_whatever_the_input(steps):
+    adm = AdmittanceController()
+    adm.reset(np.eye(4))
+    limit = adm.velocity_limit
+    for target, wrench, wrench_d, dt in steps:
+        before = adm.pose
+        after = adm.step(target, wrench, dt, wrench_d)
+        assert np.all(np.isfinite(after))
+        assert np.allclose(after[:3, :3].T @ after[:3, :3], np.eye(3), atol=1e-9)
+        assert np.all(np.abs(adm.velocity) <= limit + 1e-12)
+        used = min(dt, adm.max_dt) if np.isfinite(dt) and dt > 0 else 0.0
+        step = np.abs(before[:3, :3].T @ (after[:3, 3] - before[:3, 3]))
+        assert np.all(step <= limit[:3] * used + 1e-12)
+        turn = Rotation.from_matrix(before[:3, :3].T @ after[:3, :3]).magnitude()
+        assert turn <= np.linalg.norm(limit[3:]) * used + 1e-9
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(targets(), wrenches, dts), min_size=1, max_size=6))
+def test_controller_never_raises_and_keeps_its_limits(samples):
+    model, stream = rake_model(), rake_stream()
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
+    good = stream.poses[600] @ g.invert_pose(T_OBJECT_IN_TCP)
+    controller.step(good, np.array([0, 0, 6.0, 0, 0, 0]), 0.002)
+    for T_tcp, wrench, dt in samples:
+        out = controller.step(T_tcp, wrench, dt)
+        assert np.all(np.abs(out.wrench_target) <= controller.wrench_limit)
+        assert out.pose_target is not None and np.all(np.isfinite(out.pose_target))
+        admittance = controller.admittance
+        assert np.all(np.abs(admittance.velocity) <= admittance.velocity_limit)
+
+
+def test_controller_waits_for_a_valid_pose_before_commanding():
+    controller = ConstraintAwareController(cable_model(), T_OBJECT_IN_TCP)
+    out = controller.step(np.full((4, 4), np.nan), np.zeros(6), 0.002)
+    assert out.pose_target is None and not out.estimate.valid
+    assert np.array_equal(out.wrench_target, np.zeros(6))
+
+
+# --- desired wrench --------------------------------------------------------------------------
+
+
+def tcp_sample(T_object, wrench_object):
+    T_tcp = T_object @ g.invert_pose(T_OBJECT_IN_TCP)
+    return T_tcp, g.wrench_object_to_tcp(wrench_object, T_tcp, T_OBJECT_IN_TCP)
+
+
+def unit(v):
+    return v / np.linalg.norm(v)
+
+
+def test_cable_desired_wrench_keeps_the_cable_taut_and_approaches_the_front_pivot():
+    model = cable_model()
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=12.0, alpha_next=6.0)
+    plug = model.modes[1].trajectory_poses[20]
+    tension = 12.0 * unit(CABLE_PIVOT_0 - plug[:3, 3])
+    T_tcp, wrench_tcp = tcp_sample(plug, np.concatenate([tension, np.zeros(3)]))
+    out = controller.step(T_tcp, wrench_tcp, 0.002)
+    assert out.mode == "radius_1"
+    desired = g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
+    # The cable should pull toward pivot 0 with 12 N (so the robot pulls outward), and toward
+    # pivot 1 with 6 N: pre-tension for when it hooks there.
+    expected = 12.0 * unit(CABLE_PIVOT_0 - plug[:3, 3]) + 6.0 * unit(CABLE_PIVOT_1 - plug[:3, 3])
+    assert np.allclose(desired[:3], expected, atol=1e-9)
+    assert np.allclose(desired[3:], 0.0, atol=1e-9)  # position-only: no torque at the plug
+    ablation = ConstraintAwareController(model, T_OBJECT_IN_TCP, desired_wrench=False)
+    assert np.array_equal(ablation.step(T_tcp, wrench_tcp, 0.002).wrench_target, np.zeros(6))
+
+
+def test_rake_desired_wrench_presses_down_and_toward_the_border():
+    model, stream = rake_model(), rake_stream()
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
+    i = np.flatnonzero(stream.modes == 1)[100]
+    T_tcp, wrench_tcp = tcp_sample(stream.poses[i], stream.wrenches[i])
+    out = controller.step(T_tcp, wrench_tcp, 0.002)
+    assert out.mode == "line_on_plane_1"
+    desired = g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
+    # External wrench wanted: the table pushing up (keep), the border pushing back (-y).
+    assert desired[2] > 3.0 and desired[1] < -3.0
+
+
+def test_wrench_limit_clips_the_desired_wrench():
+    controller = ConstraintAwareController(cable_model(), T_OBJECT_IN_TCP, alpha=500.0,
+                                           wrench_limit=[10, 10, 10, 1, 1, 1])
+    plug = cable_model().modes[1].trajectory_poses[5]
+    T_tcp, wrench_tcp = tcp_sample(plug, np.array([*(12.0 * unit(CABLE_PIVOT_0 - plug[:3, 3])),
+                                                    0, 0, 0]))
+    out = controller.step(T_tcp, wrench_tcp, 0.002)
+    assert np.max(np.abs(out.wrench_target[:3])) == pytest.approx(10.0)
+    assert np.all(np.abs(out.wrench_target[3:]) <= 1.0)
+
+
+# --- trajectory following --------------------------------------------------------------------
+
+
+def test_follower_targets_the_closest_pose_then_advances_by_distance_and_timeout():
+    model = cable_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    positions = model.modes[1].trajectory_poses[:, :3, 3]
+    near = positions[17] + 0.03 * (positions[17] - CABLE_PIVOT_0) / CABLE_RADIUS_0  # outward
+    target = follower.target(1, near, 0.002)
+    assert follower.index == 17 and np.array_equal(target, model.modes[1].trajectory_poses[17])
+    follower.target(1, positions[17], 0.002)  # within 1 cm: on to the first pose beyond it
+    ahead = 18 + np.argmax(np.linalg.norm(positions[18:] - positions[17], axis=1) >= 0.01)
+    assert follower.index == ahead
+    for _ in range(int(0.5 / 0.002) + 1):  # far away and stuck: the timeout advances it
+        follower.target(1, near + 1.0, 0.002)
+    assert follower.index == ahead + 1
+    follower.target(2, positions[-1], 0.002)  # mode change: closest pose of the new mode (0),
+    second = model.modes[2].trajectory_poses[:, :3, 3]  # then on beyond 1 cm
+    assert follower.index == np.argmax(np.linalg.norm(second - positions[-1], axis=1) >= 0.01)
+
+
+# --- closed loop -----------------------------------------------------------------------------
+
+
+def cable_force(plug, stiffness=3000.0):
+    """A cable around pivot 0: pulls the plug back when stretched past its length."""
+    offset = plug - CABLE_PIVOT_0
+    stretch = np.linalg.norm(offset) - CABLE_RADIUS_0
+    return -stiffness * max(stretch, 0.0) * unit(offset)
+
+
+def run_cable_loop(*, stretch, alpha_next=6.0, desired_wrench=True, steps=1000, dt=0.002):
+    """The controller on an ideal position-controlled robot (it goes where commanded) holding
+    the plug on the cable; the plug starts on the demonstrated arc, stretched by ``stretch``."""
+    model = cable_model()
+    controller = ConstraintAwareController(
+        model, T_OBJECT_IN_TCP, alpha=PAPER_ALPHA["cable"][0], alpha_next=alpha_next,
+        desired_wrench=desired_wrench,
+    )
+    start = model.modes[1].trajectory_poses[5].copy()
+    start[:3, 3] = CABLE_PIVOT_0 + (CABLE_RADIUS_0 + stretch) * unit(start[:3, 3] - CABLE_PIVOT_0)
+    T_tcp = start @ g.invert_pose(T_OBJECT_IN_TCP)
+    tensions, modes = [], []
+    for _ in range(steps):
+        force = cable_force((T_tcp @ T_OBJECT_IN_TCP)[:3, 3])
+        wrench_tcp = g.wrench_object_to_tcp(np.concatenate([force, np.zeros(3)]), T_tcp,
+                                            T_OBJECT_IN_TCP)
+        out = controller.step(T_tcp, wrench_tcp, dt)
+        T_tcp = out.pose_target
+        tensions.append(np.linalg.norm(force))
+        modes.append(out.mode)
+    return np.array(tensions), modes, controller
+
+
+def test_closed_loop_keeps_the_cable_taut_along_the_arc_and_the_ablation_does_not():
+    tensions, modes, controller = run_cable_loop(stretch=0.004)  # starts taut, 12 N
+    assert modes.count("radius_1") == len(modes)
+    # alpha = 12 N, plus the pre-tension toward the front pivot (6 N, partly along the cable)
+    assert 12.0 < np.median(tensions[250:]) < 18.5
+    # It moves along the demonstrated arc, slowly: the front pivot's pre-tension has a
+    # tangential part (6 N sin(angle)) that the 1 cm look-ahead (250 N/m: 2.5 N) must beat.
+    assert controller.follower.index >= 10
+    slack, slack_modes, _ = run_cable_loop(stretch=0.004, desired_wrench=False)
+    assert np.median(slack[250:]) < 3.0 and slack_modes[-1] == "free_space"
+
+
+def test_closed_loop_pulls_a_slack_cable_taut():
+    """The approach term makes the contact; it must beat the free-space threshold (6 N)
+    against the environment's compliance, so alpha_next = 8 N here."""
+    tensions, modes, _ = run_cable_loop(stretch=-0.008, alpha_next=8.0)
+    assert modes[0] == "free_space" and modes[-1] == "radius_1"
+    assert 12.0 < np.median(tensions[500:]) < 20.5
