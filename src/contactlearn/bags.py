@@ -39,7 +39,14 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import BagFormatError, ContactLearnError
-from .geometry import check_pose, invert_pose, pose_from_rotation_translation, wrench_adjoint
+from .geometry import (
+    check_pose,
+    invert_pose,
+    pose_from_rotation_translation,
+    wrench_adjoint,
+    wrench_tcp_to_object,
+)
+from .model import TaskModel, write_text_atomic
 
 Array = NDArray[np.float64]
 
@@ -233,9 +240,7 @@ def _present(reader: AnyReader, path: Path, topics: Sequence[str]) -> list[str]:
     return present
 
 
-def _connections(
-    reader: AnyReader, path: Path, topics: Sequence[str], msgtype: str
-) -> list[Connection]:
+def _connections(reader: AnyReader, path: Path, topics: Sequence[str], msgtype: str) -> list[Connection]:
     for topic in topics:
         info = reader.topics.get(topic)
         if info is None or info.msgtype != msgtype:
@@ -245,9 +250,7 @@ def _connections(
     return [conn for conn in reader.connections if conn.topic in topics]
 
 
-def _deserialized(
-    reader: AnyReader, connections: Sequence[Connection]
-) -> Iterable[tuple[str, int, Any]]:
+def _deserialized(reader: AnyReader, connections: Sequence[Connection]) -> Iterable[tuple[str, int, Any]]:
     """(topic, receive time [ns], message) of the connections, in receive order."""
     for conn, log_time, raw in reader.messages(connections=connections):
         yield conn.topic, log_time, reader.deserialize(raw, conn.msgtype)
@@ -328,9 +331,7 @@ class _TfTree:
             self.neighbours.setdefault(child, set()).add(parent)
 
     @classmethod
-    def from_messages(
-        cls, messages: Iterable[tuple[str, int, Any]], *, static_topic: str
-    ) -> _TfTree:
+    def from_messages(cls, messages: Iterable[tuple[str, int, Any]], *, static_topic: str) -> _TfTree:
         """Links from (topic, receive time [ns], TFMessage); those on ``static_topic`` constant."""
         samples: dict[tuple[str, str], list[tuple[int, tuple[float, ...], tuple[float, ...]]]]
         samples, static = {}, set()
@@ -392,3 +393,116 @@ def _make_link(rows: list[tuple[int, tuple[float, ...], tuple[float, ...]]], sta
         return _Link(np.zeros(0, dtype=np.int64), translations[-1:], Rotation.from_quat(quats[-1:]))
     stamps, first = np.unique(stamps, return_index=True)  # sorted; duplicates keep the first
     return _Link(stamps, translations[first], Rotation.from_quat(quats[first]))
+
+
+# --- replay through the contact monitor ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Replay:
+    """The contact monitor's output over a recording, one entry per wrench sample.
+
+    Attributes
+    ----------
+    t : (N,) [s]
+        Wrench stamps from the first kept sample.
+    mode_names : tuple of str
+        The modes that have a residual, in model order (columns of ``residuals``).
+    mode : (N,) str ndarray
+        Detected mode per sample.
+    residuals : (N, M) [N]
+        Residual per mode in ``mode_names``.
+    valid, ambiguous : (N,) bool
+        Sample accepted by the monitor; two candidate force subspaces nearly parallel.
+    angle_deg : (N,) [deg]
+        The monitor's angle between the candidates' force subspaces (NaN where it gives none).
+    wrench_object : (N, 6) [N, N m]
+        Wrench at the object origin, base axes, as fed to the monitor.
+    force_threshold : float [N]
+        Free-space threshold the monitor used.
+    source : str
+        The bag replayed.
+    """
+
+    t: Array
+    mode_names: tuple[str, ...]
+    mode: NDArray[np.str_]
+    residuals: Array
+    valid: NDArray[np.bool_]
+    ambiguous: NDArray[np.bool_]
+    angle_deg: Array
+    wrench_object: Array
+    force_threshold: float
+    source: str
+
+    @property
+    def mode_shares(self) -> dict[str, float]:
+        """Fraction of samples per detected mode, in order of first detection."""
+        return {name: float(np.mean(self.mode == name)) for name in dict.fromkeys(self.mode)}
+
+    @property
+    def columns(self) -> list[str]:
+        """CSV header: ``t, mode, residual_<mode>..., valid, ambiguous, angle_deg``."""
+        residuals = [f"residual_{name}" for name in self.mode_names]
+        return ["t", "mode", *residuals, "valid", "ambiguous", "angle_deg"]
+
+
+def replay_recording(
+    recording: WrenchRecording,
+    model: TaskModel,
+    T_object_in_tcp: Array,
+    *,
+    force_threshold: float | None = None,
+    window: int | None = None,
+) -> Replay:
+    """Run :class:`~contactlearn.monitor.ContactMonitor` over a recording, sample by sample.
+
+    Parameters
+    ----------
+    recording : WrenchRecording
+    model : TaskModel
+    T_object_in_tcp : (4, 4)
+        Object pose in the TCP frame [m]: ``T_object_in_base = T_tcp_in_base @ T_object_in_tcp``.
+    force_threshold : float, optional [N]
+        Free-space threshold; the model's when None.
+    window : int, optional
+        Free-space window [samples]; the model's when None.
+
+    Returns
+    -------
+    Replay
+    """
+    from .monitor import ContactMonitor
+
+    T_tcp = recording.T_tcp_in_base
+    poses = T_tcp @ T_object_in_tcp
+    wrenches = wrench_tcp_to_object(recording.wrench_tcp, T_tcp, T_object_in_tcp)
+    monitor = ContactMonitor(model, force_threshold=force_threshold, window=window)
+    estimates = [monitor.update(pose, wrench) for pose, wrench in zip(poses, wrenches, strict=True)]
+    names = tuple(name for name in model.mode_names if name in estimates[0].residuals)
+    angles = [np.nan if est.angle is None else est.angle for est in estimates]
+    return Replay(
+        t=recording.t,
+        mode_names=names,
+        mode=np.array([est.mode for est in estimates], dtype=str),
+        residuals=np.array([[est.residuals[name] for name in names] for est in estimates]),
+        valid=np.array([est.valid for est in estimates], dtype=bool),
+        ambiguous=np.array([est.ambiguous for est in estimates], dtype=bool),
+        angle_deg=np.degrees(np.asarray(angles, dtype=float)),
+        wrench_object=wrenches,
+        force_threshold=float(
+            model.monitor["force_threshold"] if force_threshold is None else force_threshold
+        ),
+        source=recording.path,
+    )
+
+
+def write_replay_csv(path: str | Path, replay: Replay) -> None:
+    """Write one row per wrench sample (columns :attr:`Replay.columns`), via a temp file."""
+    lines = [",".join(replay.columns)]
+    for i, t in enumerate(replay.t):
+        fields = [f"{t:.6f}", str(replay.mode[i]), *(f"{r:.6g}" for r in replay.residuals[i])]
+        fields += [str(int(replay.valid[i])), str(int(replay.ambiguous[i]))]
+        fields.append(f"{replay.angle_deg[i]:.3f}")
+        lines.append(",".join(fields))
+    write_text_atomic(Path(path), "\n".join(lines) + "\n")
