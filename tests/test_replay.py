@@ -115,11 +115,12 @@ def test_replay_finds_the_phases(tmp_path: Path, kind: str, model: TaskModel) ->
     t = recording.t + (recording.t0_ns - T0) / 1e9
     settled = np.all([np.abs(t - edge) > MARGIN for edge in (1.0, 2.0)], axis=0)
     np.testing.assert_array_equal(replay.mode[settled], phase_of(t)[settled])
-    assert replay.mode_names == ("radius_1", "radius_2")
+    assert replay.mode_names == ("free_space", "radius_1", "radius_2")
     assert np.all(replay.valid) and len(replay.mode) == len(t)
     # residuals against a NumPy reference: the force off the pivot direction
     p = (tcp_pose(t) @ T_OBJECT_IN_TCP)[:, :3, 3]
-    for j, name in enumerate(replay.mode_names):
+    np.testing.assert_allclose(replay.residuals[:, 0], np.linalg.norm(force, axis=1), atol=1e-3)
+    for j, name in enumerate(replay.mode_names[1:], start=1):
         n = p - PIVOTS[name]
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         off_axis = force - np.sum(force * n, axis=1, keepdims=True) * n
@@ -160,15 +161,8 @@ def test_cli_writes_one_row_per_wrench_message(files: dict[str, Path], capsys) -
     assert main(replay_args(files, "--plot", str(plot))) == 0
     with files["out"].open() as handle:
         rows = list(csv.DictReader(handle))
-    assert list(rows[0]) == [
-        "t",
-        "mode",
-        "residual_radius_1",
-        "residual_radius_2",
-        "valid",
-        "ambiguous",
-        "angle_deg",
-    ]
+    residuals = ["residual_free_space", "residual_radius_1", "residual_radius_2"]
+    assert list(rows[0]) == ["t", "mode", *residuals, "valid", "ambiguous", "angle_deg"]
     assert len(rows) == 1500
     t = np.array([float(row["t"]) for row in rows])
     assert t[0] == 0.0 and np.all(np.diff(t) > 0)

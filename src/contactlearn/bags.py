@@ -407,7 +407,10 @@ class Replay:
     t : (N,) [s]
         Wrench stamps from the first kept sample.
     mode_names : tuple of str
-        The modes that have a residual, in model order (columns of ``residuals``).
+        The modes that have a residual, in model order (columns of ``residuals``); the monitor
+        gives the free-space mode the residual ``||f||``.
+    mode_types : tuple of str
+        Their constraint types (``free``, ``radius``, ...).
     mode : (N,) str ndarray
         Detected mode per sample.
     residuals : (N, M) [N]
@@ -426,6 +429,7 @@ class Replay:
 
     t: Array
     mode_names: tuple[str, ...]
+    mode_types: tuple[str, ...]
     mode: NDArray[np.str_]
     residuals: Array
     valid: NDArray[np.bool_]
@@ -478,17 +482,19 @@ def replay_recording(
     poses = T_tcp @ T_object_in_tcp
     wrenches = wrench_tcp_to_object(recording.wrench_tcp, T_tcp, T_object_in_tcp)
     monitor = ContactMonitor(model, force_threshold=force_threshold, window=window)
-    estimates = [monitor.update(pose, wrench) for pose, wrench in zip(poses, wrenches, strict=True)]
+    samples = zip(poses, wrenches, recording.t.tolist(), strict=True)
+    estimates = [monitor.update(pose, wrench, t=t) for pose, wrench, t in samples]
     names = tuple(name for name in model.mode_names if name in estimates[0].residuals)
-    angles = [np.nan if est.angle is None else est.angle for est in estimates]
+    types = {mode.name: mode.constraint_type for mode in model.modes}
     return Replay(
         t=recording.t,
         mode_names=names,
+        mode_types=tuple(types[name] for name in names),
         mode=np.array([est.mode for est in estimates], dtype=str),
         residuals=np.array([[est.residuals[name] for name in names] for est in estimates]),
         valid=np.array([est.valid for est in estimates], dtype=bool),
         ambiguous=np.array([est.ambiguous for est in estimates], dtype=bool),
-        angle_deg=np.degrees(np.asarray(angles, dtype=float)),
+        angle_deg=np.degrees([est.angle for est in estimates]),
         wrench_object=wrenches,
         force_threshold=float(
             model.monitor["force_threshold"] if force_threshold is None else force_threshold

@@ -57,7 +57,7 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     """Draw a replay like the paper's Fig. 6 and save it as an image (PNG by suffix).
 
     Top: force components at the object (base axes) and their norm, with the free-space
-    threshold. Bottom: residual per mode. Both panels are shaded by the detected mode; samples the
+    threshold. Bottom: residual per constrained mode. Both panels are shaded by the detected mode; samples the
     monitor flagged invalid are marked along the bottom edge of the residual panel.
 
     Parameters
@@ -84,8 +84,9 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     ax_force.set_ylabel("force at object [N]")
     ax_force.legend(loc="upper right", ncols=5, fontsize="small")
     colours = _mode_colours(replay)
-    for j, name in enumerate(replay.mode_names):
-        ax_res.plot(replay.t, replay.residuals[:, j], color=colours[name], lw=1.0, label=name)
+    for j, (name, kind) in enumerate(zip(replay.mode_names, replay.mode_types, strict=True)):
+        if kind != "free":  # the free mode's residual is ||f||, drawn above
+            ax_res.plot(replay.t, replay.residuals[:, j], color=colours[name], lw=1.0, label=name)
     invalid = ~replay.valid
     if np.any(invalid):
         ax_res.plot(
