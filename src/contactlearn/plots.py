@@ -82,7 +82,7 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     ax_force.plot(replay.t, np.linalg.norm(force, axis=1), "k", lw=1.2, label=r"$\|F\|$")
     ax_force.axhline(replay.force_threshold, color="k", ls=":", lw=0.8, label="free-space threshold")
     ax_force.set_ylabel("force at object [N]")
-    ax_force.legend(loc="upper right", ncols=5, fontsize="small")
+    ax_force.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     colours = _mode_colours(replay)
     for j, (name, kind) in enumerate(zip(replay.mode_names, replay.mode_types, strict=True)):
         if kind != "free":  # the free mode's residual is ||f||, drawn above
@@ -95,7 +95,7 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     ax_res.set_ylabel("residual [N]")
     ax_res.set_xlabel("time [s]")
     _shade_modes(replay, (ax_force, ax_res), colours)
-    ax_res.legend(loc="upper right", fontsize="small")
+    ax_res.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax_force.set_title(title or f"Replay of {Path(replay.source).name}: detected mode shaded")
 
     path = Path(path)
