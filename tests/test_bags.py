@@ -36,9 +36,7 @@ class BagContent:
 
     wrenches: list[tuple[int, int, str, np.ndarray]] = field(default_factory=list)
     tf: list[tuple[int, list[tuple[int, str, str, np.ndarray]]]] = field(default_factory=list)
-    tf_static: list[tuple[int, list[tuple[int, str, str, np.ndarray]]]] = field(
-        default_factory=list
-    )
+    tf_static: list[tuple[int, list[tuple[int, str, str, np.ndarray]]]] = field(default_factory=list)
     wrench_topic: str = "/wrench"
 
 
@@ -137,7 +135,7 @@ def ns(t: float) -> int:
 def circle_content(
     *, parent: str = "base", child: str = "tool0_controller", zero_stamps: Sequence[int] = ()
 ) -> BagContent:
-    """Wrench at 500 Hz (frame tool0_controller) and the TCP on the circle at 100 Hz on /tf.
+    """Wrench at 500 Hz (in frame ``child``) and the TCP on the circle at 100 Hz on /tf.
 
     The wrench messages with indices ``zero_stamps`` have a zero header stamp; their receive time
     is their true time. All other receive times lag 3 ms behind the stamps.
@@ -146,7 +144,7 @@ def circle_content(
     for i, (t, w) in enumerate(zip(WRENCH_T, known_wrench(WRENCH_T), strict=True)):
         stamp = 0 if i in zero_stamps else ns(t)
         log = ns(t) if i in zero_stamps else ns(t) + 3_000_000
-        content.wrenches.append((stamp, log, "tool0_controller", w))
+        content.wrenches.append((stamp, log, child, w))
     for t, T in zip(TF_T, tcp_on_circle(TF_T), strict=True):
         content.tf.append((ns(t) + 1_000_000, [(ns(t), parent, child, T)]))
     return content
@@ -204,9 +202,7 @@ def test_zero_header_stamp_falls_back_to_receive_time(tmp_path: Path) -> None:
     zeroed = (first_inside + 10, first_inside + 11)
     bag = write_bag(tmp_path / "rec", "ros1", circle_content(zero_stamps=zeroed))
     rec = read_wrench_recording(bag)
-    np.testing.assert_allclose(
-        rec.t[10:12], WRENCH_T[list(zeroed)] - WRENCH_T[first_inside], atol=1e-9
-    )
+    np.testing.assert_allclose(rec.t[10:12], WRENCH_T[list(zeroed)] - WRENCH_T[first_inside], atol=1e-9)
     np.testing.assert_allclose(rec.wrench_tcp[10:12], known_wrench(WRENCH_T[list(zeroed)]))
 
 
@@ -243,6 +239,15 @@ def test_sensor_frame_moves_the_wrench_to_the_tcp(tmp_path: Path) -> None:
     torque = w[:, 3:] @ R_sensor.T + np.cross(d, force)
     np.testing.assert_allclose(rec.wrench_tcp, np.hstack([force, torque]), atol=1e-12)
     assert rec.sensor_frame == "ft_sensor"
+
+
+def test_wrench_in_another_frame_warns_without_sensor_frame(tmp_path: Path) -> None:
+    content = circle_content()
+    content.wrenches = [(stamp, log, "ft_sensor", w) for stamp, log, _, w in content.wrenches]
+    bag = write_bag(tmp_path / "rec", "ros1", content)
+    with pytest.warns(UserWarning, match=r"/wrench says frame 'ft_sensor', taken as the TCP frame"):
+        rec = read_wrench_recording(bag)
+    assert rec.wrench_frame == "ft_sensor" and rec.sensor_frame == "tool0_controller"
 
 
 # --- errors ----------------------------------------------------------------------------------
@@ -385,9 +390,7 @@ def test_object_to_tcp_key_on_a_single_transform(tmp_path: Path) -> None:
 
 
 def shared_data() -> Path:
-    return Path(
-        os.environ.get("CONTACTLEARN_DATA", Path(__file__).parents[1] / ".." / "shared" / "data")
-    )
+    return Path(os.environ.get("CONTACTLEARN_DATA", Path(__file__).parents[1] / ".." / "shared" / "data"))
 
 
 def shared_file(relative: str) -> Path:

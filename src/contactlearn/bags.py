@@ -24,6 +24,7 @@ Frames and times
 from __future__ import annotations
 
 import json
+import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -124,7 +125,9 @@ def read_wrench_recording(
     base_frame, tcp_frame : str
         tf frames of the TCP pose: ``T_tcp_in_base`` maps TCP coordinates to base coordinates.
     sensor_frame : str, optional
-        tf frame in which the wrench is measured, if it is not ``tcp_frame``.
+        tf frame in which the wrench is measured, if it is not ``tcp_frame``. Without it, a
+        wrench header naming another frame gives a warning (the wrench is still taken as at the
+        TCP, the paper's assumption).
 
     Returns
     -------
@@ -152,6 +155,12 @@ def read_wrench_recording(
     if sensor_frame is not None and sensor_frame != tcp_frame:
         T_sensor_in_tcp, _ = tf.lookup(tcp_frame, sensor_frame, stamps[:1], where=path)
         wrench = wrench @ wrench_adjoint(T_sensor_in_tcp[0]).T
+    elif wrench_frame not in ("", _frame(tcp_frame)):
+        msg = (
+            f"{path}: {wrench_topic} says frame {wrench_frame!r}, taken as the TCP frame "
+            f"{_frame(tcp_frame)!r}; give sensor_frame to move the wrench from it to the TCP"
+        )
+        warnings.warn(msg, stacklevel=2)
     return WrenchRecording(
         path=str(path),
         t=(stamps - stamps[0]) * _NS,
