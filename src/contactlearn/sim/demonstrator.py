@@ -1,0 +1,274 @@
+"""Scripted human demonstrator: a soft, trembling hand pulls the object along strokes into and
+along the constraints; a camera sees keypoints at 25 Hz with noise and occasional misses.
+
+The hand (:class:`~.robot.HandGains`, 200 N/m) aims 4 cm past the taut cable and 1.5 cm into
+table and border, so the contacts, not the hand, decide where the object is: the repeatability
+comes from the constraints, as the paper assumes of a human. Strokes, in time order:
+
+- cable: free space near the start (3 s) -> pull taut (1.2 s) -> sweep a patch of the sphere
+  about pivot 0 (9 s, +-29 deg azimuth, 14-48 deg elevation) -> slide down along it until the
+  cable lies over pivot 1 (2 s) -> hook it there and sweep the sphere about pivot 1 (9 s,
+  +-34 deg azimuth, 0-34 deg elevation);
+- rake: free space above the table (2.5 s) -> set the head edge down (1.5 s) -> rake along the
+  table, sliding +-6 cm sideways, up to 4 cm before the border, turning +-14 deg and rolling
+  +-9 deg about the edge (9 s) -> push the edge into the table-border corner (1.5 s) -> roll
+  the rake +-20 deg about the pressed edge (7 s).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+from ..geometry import pose_from_rotation_translation, transform_points
+from .robot import CableEnv, HandGains, SimEnv, make_env
+from .scenes import TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
+
+#: Hand target beyond a taut cable [m], and into table and border [m].
+CABLE_PULL = 0.04
+PRESS_DEPTH = 0.015
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """A piece of the hand's motion.
+
+    Attributes
+    ----------
+    duration : [s]
+    pose : maps the stroke's progress s in [0, 1] to the hand's (4, 4) object target in base
+    hooked : cable only: route the cable over pivot 1 when the stroke starts (None: leave it)
+    """
+
+    duration: float
+    pose: Callable[[float], np.ndarray]
+    hooked: bool | None = None
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    """How the demonstration is observed.
+
+    Attributes
+    ----------
+    rate_hz : keypoint frame rate [Hz] (a whole divisor of the 500 Hz physics rate)
+    keypoint_noise : [m] standard deviation of each keypoint coordinate (3-D RMS: x1.73)
+    missing_probability : chance that a keypoint is missing in a frame; such frames are dropped
+    tremor : [m] standard deviation of the hand's slow tremor per axis (knots at 4 Hz)
+    """
+
+    rate_hz: float = 25.0
+    keypoint_noise: float = 0.0015
+    missing_probability: float = 0.02
+    tremor: float = 0.003
+
+
+@dataclass(frozen=True)
+class SimDemonstration:
+    """A recorded demonstration; only complete keypoint frames are kept.
+
+    Attributes
+    ----------
+    t : (N,) [s] frame times, from 0
+    keypoints : (N, K, 3) base [m] observed keypoints (with noise)
+    labels : (N,) ground-truth mode index per frame (0, 1, 2 in time order)
+    T_object_in_base : (N, 4, 4) true object pose at each frame
+    n_dropped : frames dropped because a keypoint was missing
+    """
+
+    t: np.ndarray
+    keypoints: np.ndarray
+    labels: np.ndarray
+    T_object_in_base: np.ndarray
+    n_dropped: int
+
+
+def record_demonstration(
+    env_or_params: SimEnv | CableSceneParams | RakeSceneParams,
+    *,
+    seed: int = 0,
+    camera: CameraSettings | None = None,
+    hand: HandGains | None = None,
+) -> SimDemonstration:
+    """Play the task's scripted demonstration in simulation and observe it with the camera.
+
+    Parameters
+    ----------
+    env_or_params : an environment (reset first, left at the demonstration's end) or the
+        parameters of a scene to build one for
+    seed : seeds the hand's tremor, the keypoint noise and the missing keypoints
+    camera, hand : observation and hand settings (default: :class:`CameraSettings`,
+        :class:`~.robot.HandGains`)
+    """
+    camera, hand = camera or CameraSettings(), hand or HandGains()
+    env = _as_env(env_or_params)
+    rng = np.random.default_rng(seed)
+    strokes = cable_strokes(env.params) if isinstance(env, CableEnv) else rake_strokes(env.params)
+    env.reset()
+    poses, labels, times = _play(env, strokes, _tremor(rng, strokes, camera.tremor), hand, camera)
+    keypoints = transform_points(poses[:, None], env.keypoints_in_object)
+    keypoints = keypoints + rng.normal(0.0, camera.keypoint_noise, keypoints.shape)
+    complete = ~np.any(rng.random(keypoints.shape[:2]) < camera.missing_probability, axis=1)
+    return SimDemonstration(
+        t=times[complete],
+        keypoints=keypoints[complete],
+        labels=labels[complete],
+        T_object_in_base=poses[complete],
+        n_dropped=int(np.count_nonzero(~complete)),
+    )
+
+
+def write_demo_csv(path: str | os.PathLike, demo: SimDemonstration) -> Path:
+    """Write ``demo`` as a demonstration CSV (``t,label,kp0_x,kp0_y,kp0_z[,kp1_x,...]``).
+
+    As the real data: one row per complete frame (no NaN), t to 0.1 ms, coordinates to 1 um.
+    Written to a temporary file, then renamed.
+    """
+    path = Path(path)
+    n, k, _ = demo.keypoints.shape
+    header = ",".join(["t", "label"] + [f"kp{i}_{a}" for i in range(k) for a in "xyz"])
+    table = np.column_stack([demo.t, demo.labels, demo.keypoints.reshape(n, 3 * k)])
+    formats = ["%.4f", "%d"] + ["%.6f"] * (3 * k)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as file:
+            np.savetxt(file, table, fmt=formats, delimiter=",", header=header, comments="")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# --- playing strokes -------------------------------------------------------------------------
+
+
+def _as_env(env_or_params) -> SimEnv:
+    if isinstance(env_or_params, SimEnv):
+        return env_or_params
+    task = "cable" if isinstance(env_or_params, CableSceneParams) else "rake"
+    return make_env(task, env_or_params)
+
+
+def _tremor(rng: np.random.Generator, strokes: Sequence[Stroke], sigma: float) -> CubicSpline:
+    """Smooth (3,) [m] hand tremor over the whole demonstration, knots at 4 Hz."""
+    total = sum(stroke.duration for stroke in strokes)
+    knots = np.arange(0.0, total + 0.5, 0.25)
+    return CubicSpline(knots, rng.normal(0.0, sigma, (len(knots), 3)))
+
+
+def _play(
+    env: SimEnv,
+    strokes: Sequence[Stroke],
+    tremor: CubicSpline,
+    hand: HandGains,
+    camera: CameraSettings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step the hand through the strokes; true object poses, labels and times per frame."""
+    every = round(1.0 / (camera.rate_hz * TIMESTEP))
+    poses, labels, times = [], [], []
+    step = 0
+    for stroke in strokes:
+        if stroke.hooked is not None and isinstance(env, CableEnv):
+            env.set_hooked(stroke.hooked)
+        n_steps = round(stroke.duration / TIMESTEP)
+        for i in range(n_steps):
+            target = stroke.pose((i + 1) / n_steps).copy()
+            target[:3, 3] += tremor(env.t)
+            obs = env.step_hand(target, hand)
+            step += 1
+            if step % every == 0:
+                poses.append(obs.T_object_in_base)
+                labels.append(obs.truth.mode_index)
+                times.append(obs.t)
+    return np.array(poses), np.array(labels), np.array(times)
+
+
+def _smooth(s: float) -> float:
+    """Minimum-jerk progress 0 -> 1."""
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+# --- cable -----------------------------------------------------------------------------------
+
+
+def cable_strokes(params: CableSceneParams) -> list[Stroke]:
+    """The cable demonstration's strokes (module docstring); object = plug, tool down."""
+    p0, p1 = np.asarray(params.pivot0), np.asarray(params.pivot1)
+    e1 = (p1 - p0) / np.linalg.norm(p1 - p0)  # horizontal, from pivot 0 to pivot 1
+    e2 = np.cross([0.0, 0.0, 1.0], e1)
+
+    def on_sphere(center, radius, azimuth, elevation) -> np.ndarray:
+        direction = np.cos(elevation) * (np.cos(azimuth) * e1 + np.sin(azimuth) * e2)
+        point = center + radius * (direction + [0.0, 0.0, np.sin(elevation)])
+        return pose_from_rotation_translation(TOOL_DOWN, point)
+
+    el0 = np.arctan(0.6)  # the home pose's elevation (see scenes.cable_home_tcp)
+    r_start, r0, r1 = 0.6 * params.radius0, params.radius0 + CABLE_PULL, params.radius1 + CABLE_PULL
+
+    def wander(s):
+        T = on_sphere(p0, r_start, 0.0, el0)
+        T[:3, 3] += 0.05 * np.array([np.sin(2 * np.pi * s), 0.5 * np.sin(4 * np.pi * s), 0.0])
+        return T
+
+    return [
+        Stroke(3.0, wander),
+        Stroke(1.2, lambda s: on_sphere(p0, r_start + (r0 - r_start) * _smooth(s), 0.0, el0)),
+        Stroke(
+            9.0,
+            lambda s: on_sphere(
+                p0, r0, 0.5 * np.sin(4 * np.pi * s), el0 + 0.3 * np.sin(6 * np.pi * s)
+            ),
+        ),
+        Stroke(2.0, lambda s: on_sphere(p0, r0, 0.0, el0 * (1 - _smooth(s)))),
+        Stroke(
+            9.0,
+            lambda s: on_sphere(
+                p1, r1, 0.6 * np.sin(4 * np.pi * s), 0.3 - 0.3 * np.cos(6 * np.pi * s)
+            ),
+            hooked=True,
+        ),
+    ]
+
+
+# --- rake ------------------------------------------------------------------------------------
+
+
+def rake_strokes(params: RakeSceneParams) -> list[Stroke]:
+    """The rake demonstration's strokes (module docstring); poses in the table frame."""
+    T_table = params.T_table_in_base
+    rest = params.edge_radius - PRESS_DEPTH  # edge axis height target: pressed into the table
+    y_start, y_near = -0.1, params.border_offset - 0.04
+    y_border = params.border_offset - params.edge_radius + PRESS_DEPTH
+
+    def on_table(x, y, z, yaw=0.0, roll=0.0) -> np.ndarray:
+        R = Rotation.from_euler("ZX", [yaw, roll]).as_matrix()
+        return T_table @ pose_from_rotation_translation(R, [x, y, z])
+
+    def wander(s):
+        return on_table(0.04 * np.sin(2 * np.pi * s), y_start, 0.08 - 0.02 * _smooth(s))
+
+    def rake_along(s):
+        y = y_start + (y_near - y_start) * (0.5 - 0.5 * np.cos(3 * np.pi * s))
+        return on_table(
+            0.06 * np.sin(4 * np.pi * s),
+            y,
+            rest,
+            yaw=0.25 * np.sin(3 * np.pi * s),
+            roll=0.15 * np.sin(5 * np.pi * s),
+        )
+
+    return [
+        Stroke(2.5, wander),
+        Stroke(1.5, lambda s: on_table(0.0, y_start, 0.06 + (rest - 0.06) * _smooth(s))),
+        Stroke(9.0, rake_along),
+        Stroke(1.5, lambda s: on_table(0.0, y_near + (y_border - y_near) * _smooth(s), rest)),
+        Stroke(7.0, lambda s: on_table(0.0, y_border, rest, roll=0.35 * np.sin(4 * np.pi * s))),
+    ]
