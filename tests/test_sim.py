@@ -18,6 +18,7 @@ pytest.importorskip("mujoco")
 
 from contactlearn.constraints import get_constraint  # noqa: E402
 from contactlearn.constraints.types import Radius  # noqa: E402
+from contactlearn.demo import Demonstration  # noqa: E402
 from contactlearn.errors import ContactLearnError  # noqa: E402
 from contactlearn.geometry import (  # noqa: E402
     invert_pose,
@@ -324,6 +325,15 @@ def test_demo_csv_has_the_real_data_format(tmp_path, request, task, n_keypoints)
     rate = 1.0 / np.median(np.diff(table[:, 0]))
     assert 20.0 <= rate <= 30.0
     assert 0 < demo.n_dropped < 0.15 * len(demo.t)  # occasional missing keypoints
+
+
+def test_simulated_demo_converts_to_a_pipeline_demonstration(tmp_path, rake_demo):
+    _, demo = rake_demo
+    from_csv = Demonstration.from_csv(write_demo_csv(tmp_path / "rake.csv", demo))
+    direct = demo.to_demonstration()
+    np.testing.assert_array_equal(direct.labels, from_csv.labels)
+    np.testing.assert_allclose(direct.keypoints, from_csv.keypoints, atol=1e-6)
+    np.testing.assert_allclose(direct.t, from_csv.t, atol=1e-4)
 
 
 def test_demo_keypoint_noise_is_as_stated(cable_demo):

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
+from ..demo import Demonstration
 from ..geometry import pose_from_rotation_translation, transform_points
 from .robot import CableEnv, HandGains, SimEnv, make_env
 from .scenes import TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
@@ -88,6 +89,10 @@ class SimDemonstration:
     labels: np.ndarray
     T_object_in_base: np.ndarray
     n_dropped: int
+
+    def to_demonstration(self, source: str = "<simulation>") -> Demonstration:
+        """The :class:`~contactlearn.demo.Demonstration` the pipeline takes (labels kept)."""
+        return Demonstration(t=self.t, keypoints=self.keypoints, labels=self.labels, source=source)
 
 
 def record_demonstration(
@@ -223,16 +228,12 @@ def cable_strokes(params: CableSceneParams) -> list[Stroke]:
         Stroke(1.2, lambda s: on_sphere(p0, r_start + (r0 - r_start) * _smooth(s), 0.0, el0)),
         Stroke(
             9.0,
-            lambda s: on_sphere(
-                p0, r0, 0.5 * np.sin(4 * np.pi * s), el0 + 0.3 * np.sin(6 * np.pi * s)
-            ),
+            lambda s: on_sphere(p0, r0, 0.5 * np.sin(4 * np.pi * s), el0 + 0.3 * np.sin(6 * np.pi * s)),
         ),
         Stroke(2.0, lambda s: on_sphere(p0, r0, 0.0, el0 * (1 - _smooth(s)))),
         Stroke(
             9.0,
-            lambda s: on_sphere(
-                p1, r1, 0.6 * np.sin(4 * np.pi * s), 0.3 - 0.3 * np.cos(6 * np.pi * s)
-            ),
+            lambda s: on_sphere(p1, r1, 0.6 * np.sin(4 * np.pi * s), 0.3 - 0.3 * np.cos(6 * np.pi * s)),
             hooked=True,
         ),
     ]

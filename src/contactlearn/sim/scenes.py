@@ -167,9 +167,7 @@ class CableSceneParams:
         tendons = "".join(
             f'<spatial name="{name}" limited="true" range="0 {self.cable_length:.9g}" '
             f'width="0.003" rgba=".1 .3 .9 1" solreflimit="{CABLE_SOLREF}" '
-            f'solimplimit="{CABLE_SOLIMP}">'
-            + "".join(f'<site site="{s}"/>' for s in sites)
-            + "</spatial>"
+            f'solimplimit="{CABLE_SOLIMP}">' + "".join(f'<site site="{s}"/>' for s in sites) + "</spatial>"
             for name, sites in cable_sites.items()
         )
         world = (
