@@ -31,7 +31,10 @@ from contactlearn.sim import (  # noqa: E402
     CableSceneParams,
     RakeEnv,
     RakeSceneParams,
+    cable_constraints,
+    geometry_errors,
     make_env,
+    rake_constraints,
     record_demonstration,
     write_demo_csv,
 )
@@ -166,6 +169,18 @@ def test_cable_hooked_on_pivot1_holds_the_plug_on_the_small_sphere():
     assert obs.truth.mode == "taut_pivot1"
     assert np.linalg.norm(plug - p.pivot1) == pytest.approx(p.radius1, abs=1e-3)
     assert np.linalg.norm(plug - p.pivot0) < p.radius0 - 0.01  # pivot 0's sphere is slack
+
+
+def test_hooking_or_shortening_needs_slack():
+    env = make_env("cable", **QUIET)
+    p = env.params
+    away_from_pivot1 = np.subtract(p.pivot0, p.pivot1) / p.pivot_distance + [0, 0, 0.5]
+    move_plug(env, p.pivot0 + p.radius0 * away_from_pivot1 / np.linalg.norm(away_from_pivot1))
+    with pytest.raises(ContactLearnError, match="cannot hook onto pivot 1: the plug is .* mm too"):
+        env.set_hooked(True)
+    with pytest.raises(ContactLearnError, match="cannot shorten the cable"):
+        env.slip_cable(-0.02)
+    assert not env.hooked and env.slip == 0.0
 
 
 def test_slipping_cable_lengthens_the_true_radius():
@@ -350,3 +365,45 @@ def test_same_seed_gives_the_same_demonstration(tmp_path, cable_demo):
     a = write_demo_csv(tmp_path / "a.csv", demo).read_bytes()
     assert write_demo_csv(tmp_path / "b.csv", again).read_bytes() == a
     assert write_demo_csv(tmp_path / "c.csv", other).read_bytes() != a
+
+
+# --- comparing fitted geometry with the truth ------------------------------------------------
+
+
+def test_geometry_errors_measure_known_offsets():
+    truth = {c["name"]: c for c in rake_constraints(RakeSceneParams())}
+    plane = truth["table"]["params"]
+    tilt = np.radians(2.0)
+    tilted = {**plane, "normal": -np.array([np.sin(tilt), 0.0, np.cos(tilt)]), "offset": -0.01}
+    errors = geometry_errors("line_on_plane", tilted, plane)
+    assert errors["normal_error_deg"] == pytest.approx(2.0)
+    assert errors["offset_error_m"] == pytest.approx(0.01 - plane["offset"])
+
+    hinge = truth["border"]["params"]
+    shifted = {**hinge, "c0": hinge["c0"] + [0.0, 0.0, 0.003], "c1": hinge["c1"] + [0.5, 0, 0]}
+    errors = geometry_errors("hinge", shifted, hinge)
+    assert errors["axis_distance_m"] == pytest.approx(0.003)
+    assert errors["axis_angle_deg"] == pytest.approx(np.degrees(np.arctan2(0.003, 0.62)), abs=1e-3)
+
+    sphere = cable_constraints(CableSceneParams())[1]["params"]
+    moved = {"center": sphere["center"] + [0.03, 0.04, 0.0], "radius": sphere["radius"] - 0.02}
+    errors = geometry_errors("radius", moved, sphere)
+    assert errors == pytest.approx({"center_error_m": 0.05, "radius_error_m": -0.02})
+    assert geometry_errors("free", {}, {}) == {}
+    with pytest.raises(ContactLearnError, match="constraint type 'point'"):
+        geometry_errors("point", {}, {})
+
+
+def test_render_draws_the_scene_offscreen():
+    code = (
+        "import numpy as np; from contactlearn.sim import make_env; "
+        "from contactlearn.sim.render import render; "
+        "image = render(make_env('rake'), width=160, height=120); "
+        "assert image.shape == (120, 160, 3) and image.dtype == np.uint8; "
+        "assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "MUJOCO_GL": "egl"}
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if run.returncode and "AssertionError" not in run.stderr:
+        pytest.skip(f"no offscreen OpenGL here: {run.stderr.strip().splitlines()[-1]}")
+    assert run.returncode == 0, run.stderr

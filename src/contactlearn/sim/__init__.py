@@ -39,6 +39,7 @@ from .ground_truth import (
     CableTruth,
     RakeTruth,
     cable_constraints,
+    geometry_errors,
     rake_constraints,
 )
 from .robot import CableEnv, HandGains, Observation, RakeEnv, SimEnv, make_env
@@ -62,6 +63,7 @@ __all__ = [
     "Stroke",
     "cable_constraints",
     "cable_strokes",
+    "geometry_errors",
     "make_env",
     "rake_constraints",
     "rake_strokes",

@@ -9,16 +9,20 @@ with the labels of a segmentation (0, 1, 2 in time order):
   touching the border, normally also the table: pressed into the corner, a hinge).
 
 The geometry comes as a list, one entry per mode, in the task model's constraint format
-(``{"name", "type", "params"}``, vectors as (3,) base arrays [m]).
+(``{"name", "type", "params"}``, vectors as (3,) base arrays [m]); :func:`geometry_errors`
+compares a fitted constraint with it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ..errors import ContactLearnError
 from ..geometry import transform_points
 from .scenes import CableSceneParams, RakeSceneParams
 
@@ -129,3 +133,58 @@ def rake_constraints(params: RakeSceneParams) -> list[dict]:
         },
         {"name": "border", "type": "hinge", "params": {"p0": p0, "p1": p1, "c0": c0, "c1": c1}},
     ]
+
+
+def geometry_errors(
+    constraint_type: str, fitted: Mapping[str, ArrayLike], true: Mapping[str, ArrayLike]
+) -> dict[str, float]:
+    """How far fitted constraint parameters are from the true ones, in physical terms.
+
+    Parameters
+    ----------
+    constraint_type : 'free', 'radius', 'line_on_plane' or 'hinge'
+    fitted, true : parameters in the task model's layout (base-frame vectors [m])
+
+    Returns
+    -------
+    dict
+        radius: ``center_error_m`` (distance of the centres), ``radius_error_m`` (signed);
+        line_on_plane: ``normal_error_deg`` (angle between the normals, sign-free) and
+        ``offset_error_m`` (signed, with the fitted normal turned to the true one's side);
+        hinge: ``axis_angle_deg`` (between the axes c0-c1, sign-free) and ``axis_distance_m``
+        (the larger distance of fitted c0, c1 from the true axis line); free: nothing.
+    """
+    f = {key: np.asarray(value, dtype=float) for key, value in fitted.items()}
+    t = {key: np.asarray(value, dtype=float) for key, value in true.items()}
+    if constraint_type == "free":
+        return {}
+    if constraint_type == "radius":
+        return {
+            "center_error_m": float(np.linalg.norm(f["center"] - t["center"])),
+            "radius_error_m": float(f["radius"] - t["radius"]),
+        }
+    if constraint_type == "line_on_plane":
+        normal = f["normal"] / np.linalg.norm(f["normal"])
+        side = 1.0 if normal @ t["normal"] >= 0 else -1.0
+        return {
+            "normal_error_deg": _angle_deg(normal, t["normal"]),
+            "offset_error_m": float(side * f["offset"] - t["offset"]),
+        }
+    if constraint_type == "hinge":
+        axis = (t["c1"] - t["c0"]) / np.linalg.norm(t["c1"] - t["c0"])
+        off_axis = np.cross(np.array([f["c0"], f["c1"]]) - t["c0"], axis)
+        return {
+            "axis_angle_deg": _angle_deg(f["c1"] - f["c0"], axis),
+            "axis_distance_m": float(np.max(np.linalg.norm(off_axis, axis=1))),
+        }
+    msg = f"geometry_errors: constraint type {constraint_type!r}; expected one of {CONSTRAINT_TYPES}"
+    raise ContactLearnError(msg)
+
+
+CONSTRAINT_TYPES = ("free", "radius", "line_on_plane", "hinge")
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between the lines along ``a`` and ``b`` [deg], 0-90."""
+    cosine = abs(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(min(cosine, 1.0))))

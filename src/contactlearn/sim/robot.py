@@ -28,6 +28,7 @@ from .ground_truth import (
     CABLE_MODES,
     CONTACT_TOLERANCE,
     RAKE_MODES,
+    TAUT_TOLERANCE,
     CableTruth,
     RakeTruth,
     cable_constraints,
@@ -314,7 +315,12 @@ class CableEnv(SimEnv):
         return self.params.cable_length + self._slip
 
     def set_hooked(self, hooked: bool) -> None:
-        """Route the cable over pivot 1 (``True``) or not; the other route carries no force."""
+        """Route the cable over pivot 1 (``True``) or take it off (``False``).
+
+        Hooking needs slack: the plug within ``radius1`` of pivot 1 (a taut cable lying over
+        the hook also counts), else :class:`ContactLearnError`.
+        """
+        self._check_route_fits(1 if hooked else 0, self.cable_limit, "hook onto pivot 1")
         self._hooked = bool(hooked)
         cable0, cable1 = self._cables
         self.model.tendon_limited[cable0] = not self._hooked
@@ -323,16 +329,29 @@ class CableEnv(SimEnv):
         self.model.tendon_rgba[cable1, 3] = 1.0 if self._hooked else 0.0
 
     def slip_cable(self, extra_length: float) -> None:
-        """Lengthen the cable by ``extra_length`` [m] (negative shortens it back)."""
+        """Lengthen the cable by ``extra_length`` [m]; a negative value shortens it back, as far
+        as the plug's position allows (else :class:`ContactLearnError`)."""
+        limit = self.cable_limit + float(extra_length)
+        self._check_route_fits(1 if self._hooked else 0, limit, "shorten the cable")
         self._slip += float(extra_length)
-        self.model.tendon_range[self._cables, 1] = self.cable_limit
+        self.model.tendon_range[self._cables, 1] = limit
+
+    def _check_route_fits(self, route: int, limit: float, action: str) -> None:
+        excess = self.data.ten_length[self._cables[route]] - limit
+        if excess > TAUT_TOLERANCE:
+            msg = (
+                f"cable: cannot {action}: the plug is {excess * 1e3:.0f} mm too far for a cable "
+                f"of {limit:.3f} m on that route; move it closer first"
+            )
+            raise ContactLearnError(msg)
 
     def true_constraints(self) -> list[dict]:
         return cable_constraints(self.params, slip=self._slip)
 
     def _reset_task(self) -> None:
         self._slip = 0.0
-        self.slip_cable(0.0)
+        self._hooked = False
+        self.model.tendon_range[self._cables, 1] = self.cable_limit
         self.set_hooked(False)
 
     def _truth(self) -> CableTruth:
