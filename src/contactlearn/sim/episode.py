@@ -488,10 +488,7 @@ class TaskSettings:
     """The paper's online settings of a task and the perturbations it is tested with.
 
     force_threshold [N] and window [samples]: the monitor's free-space rule; alpha and
-    alpha_next [N]: the desired force keeping the contact and approaching the next one;
-    advance_timeout [s]: the trajectory follower moves to the next demonstrated pose after
-    this long even when the robot is not within 1 cm of it (the desired force holds it off
-    the demonstrated path by F_d / K, 2.4 cm at 6 N and 250 N/m).
+    alpha_next [N]: the desired force keeping the contact and approaching the next one.
     """
 
     force_threshold: float
@@ -499,7 +496,6 @@ class TaskSettings:
     alpha: float
     alpha_next: float
     perturbations: tuple[PerturbationPlan, ...]
-    advance_timeout: float = 0.1
 
 
 TASKS: dict[str, TaskSettings] = {
@@ -650,10 +646,22 @@ def _controller(model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings:
 
     controller = ConstraintAwareController(
         model, T_model_in_tcp, alpha=settings.alpha, alpha_next=settings.alpha_next,
-        desired_wrench=desired_force, advance_timeout=settings.advance_timeout,
+        desired_wrench=desired_force, advance_timeout=demonstrated_frame_interval(model),
     )
     controller.follower = OnwardFollower(controller.follower, model)
     return controller
+
+
+def demonstrated_frame_interval(model: TaskModel) -> float:
+    """[s] the median time between demonstrated poses.
+
+    The follower advances to the next demonstrated pose at the latest after this long, so the
+    robot replays a demonstration no slower than it was shown even where the desired force
+    holds it off the path by more than the 1 cm advance distance (F_d / K: 2.4 cm at 6 N and
+    250 N/m).
+    """
+    steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
+    return float(np.median(steps[steps > 0]))
 
 
 class OnwardFollower:
