@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..geometry import wrench_tcp_to_object
 from ..model import TaskModel
+from .ground_truth import geometry_errors
 from .robot import CableEnv, Observation, SimEnv
 
 PerturbationKind = Literal["unhook", "push", "slip", "lift"]
@@ -259,13 +260,14 @@ def _ramp(elapsed: float, duration: float) -> float:
 def _push_force(env: SimEnv, obs: Observation, plan: PerturbationPlan) -> NDArray[np.float64]:
     """(3,) base [N]: ``lift`` straight up, ``push`` horizontally across the task's motion.
 
-    Across the motion: for the cable, tangent to the sphere about the pivot it is taut around;
-    for the rake, along its head edge (sideways on the table).
+    Across the motion: for the cable, tangent to the sphere about the pivot it is taut around
+    (pivot 0 when slack); for the rake, along its head edge (sideways on the table).
     """
     if plan.kind == "lift":
         direction = np.array([0.0, 0.0, 1.0])
     elif isinstance(env, CableEnv):
-        centre = env.true_constraints()[obs.truth.mode_index]["params"]["center"]
+        truth = env.true_constraints()
+        centre = truth[max(obs.truth.mode_index, 1)]["params"]["center"]
         radial = obs.T_object_in_base[:3, 3] - centre
         direction = np.cross([0.0, 0.0, 1.0], radial)
     else:
@@ -374,7 +376,7 @@ def transition_latencies(
     monitor had anticipated (already reporting the new mode) counts as 0.
     """
     changes = np.flatnonzero(np.diff(true_mode)) + 1
-    ends = [*changes[1:], len(t)]
+    ends = [*changes[1:], len(t)][: len(changes)]
     out: list[float | None] = []
     for start, end in zip(changes, ends, strict=True):
         hit = np.flatnonzero(mode[start:end] == true_mode[start])
@@ -421,47 +423,40 @@ def path_distance(points: NDArray[np.float64], path: NDArray[np.float64]) -> NDA
     return distance
 
 
-def angle_between_normals_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
-    """Angle [deg] between two plane normals (3,), ignoring their sign."""
-    cosine = abs(float(np.dot(a, b))) / (np.linalg.norm(a) * np.linalg.norm(b))
-    return float(np.degrees(np.arccos(min(cosine, 1.0))))
-
-
-def geometry_errors(model: TaskModel, truth: list[dict[str, Any]]) -> dict[str, Any]:
-    """How far the fitted constraints are from the scene's true ones, mode by mode.
+def model_geometry_errors(model: TaskModel, truth: list[dict[str, Any]]) -> dict[str, Any]:
+    """How far the fitted constraints are from the scene's true ones, summed up per quantity.
 
     Parameters
     ----------
     model : the fitted task model
-    truth : per true mode, ``{"type": ..., "params": {...}}`` (see ``SimEnv.true_constraints``)
+    truth : per true mode, ``{"type": ..., "params": {...}}`` (``SimEnv.true_constraints``)
 
     Returns
     -------
     dict
-        ``modes_found`` ("fitted/true"), ``types`` (fitted type per mode), and over the modes
-        whose fitted type is the true one: ``pivot_error_cm`` and ``radius_error_cm`` (worst
-        radius mode), ``plane_normal_error_deg`` (line on plane), ``hinge_axis_error_cm``
-        (largest distance of a true hinge point from the fitted axis). A true mode that was not
-        fitted with its type makes its error ``None``.
+        ``modes_found`` ("fitted/true") and ``types`` (fitted type per mode); over the modes
+        fitted with their true type (:func:`.ground_truth.geometry_errors`):
+        ``pivot_error_cm`` and ``radius_error_cm`` (worst radius mode; ``pivot_errors_cm``
+        per pivot), ``plane_normal_error_deg``, ``hinge_axis_error_cm``. A true mode not
+        fitted with its type makes its entries ``None``.
     """
     out: dict[str, Any] = {
         "modes_found": f"{len(model.modes)}/{len(truth)}",
         "types": [m.constraint_type for m in model.modes],
     }
-    pivots, radii = [], []
+    pivots: list[float | None] = []
+    radii: list[float | None] = []
     for index, true in enumerate(truth):
         fitted = model.modes[index] if index < len(model.modes) else None
         same = fitted is not None and fitted.constraint_type == true["type"]
-        p = true["params"]
+        errors = geometry_errors(true["type"], fitted.params, true["params"]) if same else None
         if true["type"] == "radius":
-            pivots.append(100 * np.linalg.norm(fitted.params["center"] - p["center"]) if same else None)
-            radii.append(100 * abs(float(fitted.params["radius"]) - p["radius"]) if same else None)
+            pivots.append(100 * errors["center_error_m"] if same else None)
+            radii.append(100 * abs(errors["radius_error_m"]) if same else None)
         elif true["type"] == "line_on_plane":
-            out["plane_normal_error_deg"] = (
-                angle_between_normals_deg(fitted.params["normal"], p["normal"]) if same else None
-            )
+            out["plane_normal_error_deg"] = errors["normal_error_deg"] if same else None
         elif true["type"] == "hinge":
-            out["hinge_axis_error_cm"] = _hinge_axis_error_cm(fitted, p) if same else None
+            out["hinge_axis_error_cm"] = 100 * errors["axis_distance_m"] if same else None
     if pivots:
         out["pivot_error_cm"] = _worst(pivots)
         out["pivot_errors_cm"] = pivots
@@ -471,13 +466,6 @@ def geometry_errors(model: TaskModel, truth: list[dict[str, Any]]) -> dict[str, 
 
 def _worst(values: list[float | None]) -> float | None:
     return None if None in values else float(max(values))
-
-
-def _hinge_axis_error_cm(fitted: Any, true: dict[str, Any]) -> float:
-    c0, c1 = np.asarray(fitted.params["c0"]), np.asarray(fitted.params["c1"])
-    axis = (c1 - c0) / np.linalg.norm(c1 - c0)
-    distances = [np.linalg.norm(np.cross(np.asarray(true[k]) - c0, axis)) for k in ("c0", "c1")]
-    return 100.0 * float(max(distances))
 
 
 # --- the whole demo: demonstrate, fit, control, measure --------------------------------------
@@ -523,7 +511,8 @@ class DemoRun:
     truth : per true mode, the scene's constraint (``SimEnv.true_constraints``)
     T_model_in_tcp : (4, 4) the model's object frame in the TCP frame
     logs : per controller variant (keys of :data:`VARIANTS` that were run), the episode log
-    metrics : per variant, :func:`episode_metrics`; plus ``geometry``: :func:`geometry_errors`
+    metrics : per variant, :func:`episode_metrics`; plus ``geometry``:
+        :func:`model_geometry_errors`
     """
 
     task: str
@@ -564,7 +553,6 @@ def run_demo(
     -------
     DemoRun
     """
-    from ..demo import Demonstration
     from ..pipeline import learn_task
     from .demonstrator import record_demonstration
     from .robot import make_env
@@ -575,8 +563,7 @@ def run_demo(
     env = make_env(task, params, seed=seed)
     truth = env.true_constraints()
     recording = record_demonstration(env, seed=seed)
-    demonstration = Demonstration(recording.t, recording.keypoints, recording.labels,
-                                  source=f"{task}_demo_seed{seed}.csv")
+    demonstration = recording.to_demonstration(source=f"{task}_demo_seed{seed}.csv")
     fit = learn_task([demonstration], modes="auto", constraints="auto",
                      force_threshold=settings.force_threshold, window=settings.window)
     model = fit.model
@@ -599,7 +586,7 @@ def run_demo(
         if on_step is not None:
             on_step(max(budget - len(log.t), 0))
         logs[name], metrics[name] = log, episode_metrics(log, n_modes=len(truth))
-    metrics["geometry"] = geometry_errors(model, truth)
+    metrics["geometry"] = model_geometry_errors(model, truth)
     return DemoRun(task, seed, params, recording, demonstration, fit, truth, T_model_in_tcp,
                    logs, metrics)
 
