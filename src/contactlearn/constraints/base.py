@@ -55,6 +55,8 @@ class Constraint(ABC):
     uses_orientation: ClassVar[bool] = True
     #: Number of independent directions the constraint removes (the rank of its Jacobian).
     dof_removed: ClassVar[int] = 0
+    #: Parameters that can slide without changing h (a gauge freedom) and that :meth:`gauge` pins.
+    gauge_params: ClassVar[tuple[str, ...]] = ()
 
     @staticmethod
     @abstractmethod
@@ -65,6 +67,16 @@ class Constraint(ABC):
     def regularization(theta: dict[str, ca.SX]) -> ca.SX:
         """beta(theta): a scalar [m^2] that the fit adds N times to its cost."""
         return ca.SX(0)
+
+    @staticmethod
+    def gauge(theta: dict[str, ca.SX]) -> ca.SX:
+        """Equality rows (k, 1) = 0 that fix the gauge freedoms of ``gauge_params`` (none here)."""
+        return ca.SX(0, 1)
+
+    @classmethod
+    def canonical(cls, params: Params) -> Params:
+        """The same geometry in a unique form (e.g. a plane normal's sign); identity here."""
+        return params
 
     @classmethod
     @abstractmethod

@@ -11,6 +11,12 @@ import numpy as np
 
 from .base import Array, Constraint, Param, Params
 
+#: Distance [m] between the two points that represent a contact line or a hinge axis. The model
+#: only fixes the line, so this is a representation (a gauge choice), not a measured length.
+AXIS_POINT_SPACING = 0.1
+#: Weight [1/m^2] of the ridge that keeps lengths the data leave flat finite (see ``Radius``).
+RIDGE = 1e-10
+
 
 class Free(Constraint):
     """Free space: no constraint rows."""
@@ -42,6 +48,15 @@ class Radius(Constraint):
     def h(theta, R, p):
         return theta["radius"] - ca.norm_2(p - theta["center"])
 
+    @staticmethod
+    def regularization(theta):
+        """The paper's pull towards a small radius, as a ridge ``RIDGE * radius^2`` [m^2].
+
+        It is 1e-11 m^2 at r = 0.3 m, a thousandth of a (0.1 mm)^2 residual, so it only matters
+        when the data leave the radius flat (a nearly flat patch), where it keeps r finite.
+        """
+        return RIDGE * theta["radius"] ** 2
+
     @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
         """Algebraic sphere fit: ``|p|^2 = 2 c.p + (r^2 - |c|^2)``, linear least squares."""
@@ -70,6 +85,11 @@ class Point(Constraint):
     def h(theta, R, p):
         return R @ theta["point"] + p - theta["center"]
 
+    @staticmethod
+    def regularization(theta):
+        """``RIDGE * |point|^2``: without rotation, point and center trade off; take the least."""
+        return RIDGE * ca.sumsqr(theta["point"])
+
     @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
         """Linear least squares ``R_i point - center = -p_i`` over all frames."""
@@ -81,7 +101,8 @@ class LineOnPlane(Constraint):
     """A straight edge (points p0, p1 of the object) lies on a plane ``n.x = offset``.
 
     ``h = [n.(R p0 + p) - offset, n.(R p1 + p) - offset]``; normal (3,) base, unit;
-    offset [m]; p0, p1 (3,) object [m].
+    offset [m]; p0, p1 (3,) object [m]. Any two points of the edge give the same h: the gauge
+    puts them ``AXIS_POINT_SPACING`` apart, centred on the edge point nearest the object origin.
     """
 
     type = "line_on_plane"
@@ -93,6 +114,7 @@ class LineOnPlane(Constraint):
     )
     n_rows = 2
     dof_removed = 2
+    gauge_params = ("p0", "p1")
 
     @staticmethod
     def h(theta, R, p):
@@ -101,33 +123,51 @@ class LineOnPlane(Constraint):
             ca.dot(n, R @ theta["p0"] + p) - d, ca.dot(n, R @ theta["p1"] + p) - d
         )
 
+    @staticmethod
+    def gauge(theta):
+        return _axis_gauge(theta["p0"], theta["p1"])
+
+    @classmethod
+    def canonical(cls, params: Params) -> Params:
+        """Normal pointing up (its largest-|.| component positive if it is horizontal)."""
+        n = np.asarray(params["normal"], dtype=np.float64)
+        key = n[2] if abs(n[2]) > 1e-6 else n[np.argmax(np.abs(n))]
+        if key >= 0:
+            return params
+        return {**params, "normal": -n, "offset": -np.asarray(params["offset"])}
+
     @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
-        """PCA plane through the trajectory of each candidate point; keep the flattest.
+        """A plane normal from PCA of one tracked point, then the edge by linear least squares.
 
-        Candidates are the keypoints (object frame) and the object origin; the edge is the
-        pair of candidates whose trajectories lie flattest on one common plane.
+        For a normal n, an object point q stays on the plane when ``(R_i^T n).q - d = -n.p_i``:
+        linear in (q, d). The edge direction is the object direction that stays parallel to the
+        plane, the smallest right-singular vector of the stacked ``R_i^T n``. Each tracked point
+        (keypoints and the origin) proposes a normal; the one with the smallest residual wins.
         """
         candidates = np.zeros((1, 3)) if keypoints is None else np.vstack([keypoints, [0, 0, 0]])
-        tracks = np.einsum("nij,kj->kni", poses[:, :3, :3], candidates) + poses[None, :, :3, 3]
         best = None
-        for i in range(len(candidates)):
-            for j in range(i + 1 if len(candidates) > 1 else i, len(candidates)):
-                cloud = np.vstack([tracks[i], tracks[j]])
-                normal, offset, spread = _pca_plane(cloud)
-                if best is None or spread < best[0]:
-                    best = (spread, normal, offset, candidates[i], candidates[j])
-        _, normal, offset, p0, p1 = best
-        if np.allclose(p0, p1):
-            p1 = p0 + np.array([0.05, 0.0, 0.0])
-        return {"normal": normal, "offset": np.asarray(offset), "p0": p0, "p1": p1}
+        for q in candidates:
+            track = np.einsum("nij,j->ni", poses[:, :3, :3], q) + poses[:, :3, 3]
+            normal, _, _ = _pca_plane(track)
+            a = np.einsum("nji,j->ni", poses[:, :3, :3], normal)  # R_i^T n, object frame
+            A = np.column_stack([a, -np.ones(len(a))])
+            sol, *_ = np.linalg.lstsq(A, -poses[:, :3, 3] @ normal, rcond=None)
+            rms = np.sqrt(np.mean((A @ sol + poses[:, :3, 3] @ normal) ** 2))
+            if best is None or rms < best[0]:
+                direction = np.linalg.svd(a, full_matrices=False)[2][-1]
+                best = (rms, normal, sol[3], sol[:3], direction)
+        _, normal, offset, point, direction = best
+        p0, p1 = _axis_points(point, direction)
+        return cls.canonical({"normal": normal, "offset": np.asarray(offset), "p0": p0, "p1": p1})
 
 
 class Hinge(Constraint):
     """Two object points p0, p1 stay at base points c0, c1: rotation about the axis c0-c1.
 
     ``h = [R p0 + p - c0, R p1 + p - c1]`` (6 rows of rank 5; DESIGN.md writes their norms).
-    p0, p1 (3,) object [m]; c0, c1 (3,) base [m].
+    p0, p1 (3,) object [m]; c0, c1 (3,) base [m]. The points may slide along the axis: the gauge
+    puts p0, p1 ``AXIS_POINT_SPACING`` apart, centred on the axis point nearest the object origin.
     """
 
     type = "hinge"
@@ -139,21 +179,38 @@ class Hinge(Constraint):
     )
     n_rows = 6
     dof_removed = 5
+    gauge_params = ("p0", "p1")
 
     @staticmethod
     def h(theta, R, p):
         return ca.vertcat(R @ theta["p0"] + p - theta["c0"], R @ theta["p1"] + p - theta["c1"])
 
+    @staticmethod
+    def gauge(theta):
+        return _axis_gauge(theta["p0"], theta["p1"])
+
     @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
-        """The two best-fixed points of ``R_i q - c = -p_i`` span the axis; place them 5 cm apart."""
-        (q0, c0), (q1, c1) = _fixed_points_null_space(poses, count=2)
-        axis_obj = q1 - q0
-        norm = np.linalg.norm(axis_obj)
-        if norm < 1e-9:
-            axis_obj, norm = np.array([1.0, 0.0, 0.0]), 1.0
-        scale = 0.05 / norm
-        return {"p0": q0, "p1": q0 + scale * (q1 - q0), "c0": c0, "c1": c0 + scale * (c1 - c0)}
+        """The best-fixed point of ``R_i q - c = -p_i`` and the axis along which it can slide."""
+        (q0, _), (q1, _) = _fixed_points_null_space(poses, count=2)
+        p0, p1 = _axis_points(q0, q1 - q0)
+        c0, c1 = (np.mean(poses[:, :3, :3] @ q + poses[:, :3, 3], axis=0) for q in (p0, p1))
+        return {"p0": p0, "p1": p1, "c0": c0, "c1": c1}
+
+
+def _axis_gauge(p0: ca.SX, p1: ca.SX) -> ca.SX:
+    """Rows = 0 when p0, p1 are AXIS_POINT_SPACING apart, midpoint nearest the origin."""
+    return ca.vertcat(
+        ca.sumsqr(p1 - p0) - AXIS_POINT_SPACING**2, ca.sumsqr(p1) - ca.sumsqr(p0)
+    )
+
+
+def _axis_points(point: Array, direction: Array) -> tuple[Array, Array]:
+    """The two gauge points of the line through ``point`` along ``direction`` (object frame)."""
+    norm = np.linalg.norm(direction)
+    u = direction / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
+    foot = point - (point @ u) * u
+    return foot - 0.5 * AXIS_POINT_SPACING * u, foot + 0.5 * AXIS_POINT_SPACING * u
 
 
 def _pca_plane(cloud: Array) -> tuple[Array, float, float]:

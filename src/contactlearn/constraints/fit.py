@@ -1,0 +1,560 @@
+"""Fit a constraint type to the frames of one mode: CasADi + IPOPT with the paper's H-infinity slack.
+
+The problem, for the inlier frames t (weights w_t) and the fitted parameters theta::
+
+    minimize  sum_t w_t |h_t / sigma|^2 / W  +  beta(theta) / sigma^2  +  SLACK_WEIGHT * s
+    s.t.      -s <= h_tj / sigma <= s      (every row j of every inlier frame t)
+              |n| = 1 for unit-norm parameters, gauge(theta) = 0,   s >= 0
+
+with ``W = sum_t w_t``. This is the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals
+whitened by the robust residual scale ``sigma``, divided by N: the same minimizer, well scaled.
+The sum is built once per (type, known parameters, frame capacity) as ``residual_function().map``
+and the compiled solver is cached; the slack rows are imposed on an active set of the frames
+with the largest residuals (exact: the solve is repeated until no other frame violates them),
+so IPOPT's linear algebra does not grow with the number of frames.
+
+Outliers (frames of a neighbouring mode) are rejected by a trimmed refit: start from the
+closed-form guess on the best-fitting half, then keep frames within ``TRIM_CUTOFF`` robust
+(MAD-type) scales, refit, repeat until the inlier set is stable.
+
+Uncertainty: see :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
+``groups`` holds several) refitted by Gauss-Newton, plus a systematic term for the part of the
+residual that is smooth in time (model or calibration error) counted once per demonstration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.stats import chi, chi2
+
+from ..errors import FitError
+from ..geometry import check_poses
+from . import get_constraint
+from .base import Array, Constraint, Params, pose_columns
+
+MIN_FRAMES = 10
+#: Weight of the slack s (in robust residual scales) against the mean squared whitened residual.
+SLACK_WEIGHT = 0.01
+#: Frames farther than this many robust scales (chi quantile for the row count) are outliers.
+TRIM_PROBABILITY = 0.999
+CONFIDENCE = 0.95
+#: A fitted length is determined when its 95 % half-width is below this [m] ...
+LENGTH_TOLERANCE = 0.01
+#: ... and a unit direction when its 95 % half-width is below this [rad] (about 2 degrees).
+DIRECTION_TOLERANCE = 0.035
+BOOTSTRAP_REPLICATES = 64
+ACTIVE_SLOTS = 16
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": 0,
+    "ipopt.sb": "yes",
+    "ipopt.max_iter": 200,
+    "ipopt.tol": 1e-8,
+    "ipopt.mu_strategy": "adaptive",
+}
+
+#: What motion would pin each type down, for ``ConstraintFit.advice``.
+MOTION_ADVICE = {
+    "radius": "sweep the object over a wider patch of the sphere, in two directions",
+    "point": "rotate the object further, about more than one axis, around the contact point",
+    "line_on_plane": "slide the edge over a wider area and turn it about the surface normal",
+    "hinge": "rotate the object further about the hinge axis",
+}
+
+
+@dataclass(frozen=True)
+class ConstraintFit:
+    """The result of fitting one constraint type to the frames of one mode.
+
+    ``params`` follows the type's Param layout (known parameters included, as given);
+    ``covariance`` holds, per fitted (not known) parameter, its (size, size) covariance [m^2, or
+    rad^2-like for a unit normal]. The 95 % region of a parameter of size k is the ellipsoid
+    ``(x - x_fit)^T C^-1 (x - x_fit) <= chi2_k(0.95)`` (see :meth:`mahalanobis2`).
+    """
+
+    type: str
+    params: dict[str, np.ndarray]
+    n_frames: int
+    rms: float
+    max: float
+    converged: bool
+    solver: str
+    iterations: int
+    covariance: dict[str, np.ndarray]
+    determined: bool
+    advice: str
+    inliers: np.ndarray = field(repr=False)
+    #: Robust white-noise scale of the residual [m] (high-pass part), used by the selection.
+    noise: float = 0.0
+
+    def residuals(self, poses: ArrayLike) -> Array:
+        """Per-frame residual norm (N,) [m] for poses (N, 4, 4) object in base."""
+        cls = get_constraint(self.type)
+        return np.linalg.norm(cls.residuals(self.params, check_poses(poses)), axis=1)
+
+    def mahalanobis2(self, name: str, value: ArrayLike) -> float:
+        """Squared Mahalanobis distance of ``value`` from the fitted ``name`` (inf if singular)."""
+        diff = np.atleast_1d(np.asarray(value, dtype=np.float64) - self.params[name])
+        try:
+            return float(diff @ np.linalg.solve(np.atleast_2d(self.covariance[name]), diff))
+        except np.linalg.LinAlgError:
+            return float("inf")
+
+    def in_region(self, name: str, value: ArrayLike) -> bool:
+        """Whether ``value`` lies in the 95 % region of the fitted parameter ``name``."""
+        size = np.atleast_1d(self.params[name]).size
+        return self.mahalanobis2(name, value) <= chi2.ppf(CONFIDENCE, size)
+
+    def half_widths(self) -> dict[str, float]:
+        """Largest 95 % half-width per fitted parameter (semi-axis of its region) [m]."""
+        out = {}
+        for name, cov in self.covariance.items():
+            cov = np.atleast_2d(cov)
+            largest = max(float(np.linalg.eigvalsh(cov)[-1]), 0.0)
+            out[name] = float(np.sqrt(largest * chi2.ppf(CONFIDENCE, len(cov))))
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (parameters are written by the task model, not here)."""
+        return {
+            "n_frames": self.n_frames,
+            "rms": self.rms,
+            "max": self.max,
+            "converged": self.converged,
+            "solver": self.solver,
+            "iterations": self.iterations,
+            "covariance": {k: np.atleast_2d(v).tolist() for k, v in self.covariance.items()},
+            "determined": self.determined,
+            "advice": self.advice,
+        }
+
+
+def fit_constraint(
+    kind: str,
+    poses: ArrayLike,
+    *,
+    keypoints: ArrayLike | None = None,
+    known: Mapping[str, ArrayLike] | None = None,
+    groups: ArrayLike | None = None,
+    random_state: int = 0,
+) -> ConstraintFit:
+    """Fit constraint type ``kind`` to the frames of one mode.
+
+    Parameters
+    ----------
+    kind : a registered type name (``free``, ``radius``, ``point``, ``line_on_plane``, ``hinge``)
+    poses : (N, 4, 4) object in base frame [m], N >= 10
+    keypoints : (K, 3) reference keypoints in the object frame [m], for the initial guess
+    known : parameter values to hold fixed, e.g. ``{"radius": 0.28}`` [m]
+    groups : (N,) int, the demonstration each frame comes from (for the bootstrap over demos)
+    random_state : seed of the bootstrap
+
+    Returns
+    -------
+    ConstraintFit
+
+    Raises
+    ------
+    FitError
+        Unknown type, fewer than 10 frames, a ``known`` name the type lacks, bad ``groups``.
+    """
+    cls = get_constraint(kind)
+    poses = check_poses(poses)
+    if len(poses) < MIN_FRAMES:
+        msg = f"constraint '{kind}': expected at least {MIN_FRAMES} frames, got {len(poses)}"
+        raise FitError(msg)
+    known_values = _check_known(cls, known)
+    groups = _check_groups(groups, len(poses), kind)
+    if cls.n_rows == 0:
+        return _free_fit(kind, len(poses))
+    kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
+    problem = _problem(cls, tuple(sorted(known_values)), _capacity(len(poses)))
+    theta, inliers, stats = _robust_solve(problem, poses, kp, known_values)
+    params = cls.canonical(cls.unflatten(theta))
+    theta = cls.flatten(params)
+    norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
+    covariance, noise = _covariance(problem, theta, poses[inliers], groups[inliers], random_state)
+    determined, advice = _judge(cls, covariance)
+    return ConstraintFit(
+        type=kind,
+        params=params,
+        n_frames=int(inliers.sum()),
+        rms=float(np.sqrt(np.mean(norms[inliers] ** 2))),
+        max=float(norms[inliers].max()),
+        converged=stats["success"],
+        solver=stats["return_status"],
+        iterations=stats["iter_count"],
+        covariance=covariance,
+        determined=determined,
+        advice=advice,
+        inliers=inliers,
+        noise=noise,
+    )
+
+
+# --- input checks ---------------------------------------------------------------------------
+
+
+def _check_known(cls: type[Constraint], known: Mapping[str, ArrayLike] | None) -> Params:
+    sizes = {p.name: p.size for p in cls.params}
+    out: Params = {}
+    for name, value in (known or {}).items():
+        if name not in sizes:
+            expected = ", ".join(sizes) or "none"
+            msg = f"constraint '{cls.type}': known parameter {name!r} is not one of {expected}"
+            raise FitError(msg)
+        array = np.asarray(value, dtype=np.float64)
+        if array.size != sizes[name] or not np.all(np.isfinite(array)):
+            msg = (
+                f"constraint '{cls.type}': known {name!r} must be {sizes[name]} finite "
+                f"number(s), got {np.asarray(value).tolist()!r}"
+            )
+            raise FitError(msg)
+        out[name] = array.reshape(()) if sizes[name] == 1 else array.reshape(sizes[name])
+    return out
+
+
+def _check_groups(groups: ArrayLike | None, n: int, kind: str) -> Array:
+    if groups is None:
+        return np.zeros(n, dtype=np.int64)
+    groups = np.asarray(groups)
+    if groups.shape != (n,):
+        msg = f"constraint '{kind}': groups must have shape ({n},), got {groups.shape}"
+        raise FitError(msg)
+    return np.unique(groups, return_inverse=True)[1].astype(np.int64)
+
+
+def _free_fit(kind: str, n: int) -> ConstraintFit:
+    return ConstraintFit(
+        type=kind, params={}, n_frames=n, rms=0.0, max=0.0, converged=True,
+        solver="closed_form", iterations=0, covariance={}, determined=True, advice="",
+        inliers=np.ones(n, dtype=bool),
+    )  # fmt: skip
+
+
+# --- the NLP --------------------------------------------------------------------------------
+
+
+def _capacity(n: int) -> int:
+    """Frame slots of a cached solver: the next power of two (at most 2x wasted work)."""
+    return max(64, 1 << (n - 1).bit_length())
+
+
+@dataclass(frozen=True)
+class _Problem:
+    cls: type[Constraint]
+    known: tuple[str, ...]
+    capacity: int
+    free_index: Array  # positions of the fitted entries in the full theta vector
+    known_index: Array
+    solver: ca.Function
+    n_eq: int
+
+    def full_theta(self, free: Array, known: Params) -> Array:
+        theta = np.zeros(self.cls.n_params())
+        theta[self.free_index] = free
+        if self.known:
+            theta[self.known_index] = np.concatenate(
+                [np.atleast_1d(known[name]) for name in self.known]
+            )
+        return theta
+
+
+def _param_index(cls: type[Constraint], names: tuple[str, ...]) -> Array:
+    out, start = [], 0
+    for param in cls.params:
+        if param.name in names:
+            out.extend(range(start, start + param.size))
+        start += param.size
+    return np.asarray(out, dtype=np.int64)
+
+
+def _equality_rows(cls: type[Constraint], theta: dict, known: tuple[str, ...]) -> ca.SX:
+    rows = [ca.sumsqr(theta[p.name]) - 1 for p in cls.params if p.unit_norm and p.name not in known]
+    if cls.gauge_params and not set(cls.gauge_params) & set(known):
+        rows.append(cls.gauge(theta))
+    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+
+@cache
+def _problem(cls: type[Constraint], known: tuple[str, ...], capacity: int) -> _Problem:
+    """Build (once per type, known names and capacity) the IPOPT solver described above."""
+    n_theta = cls.n_params()
+    known_index = _param_index(cls, known)
+    free_index = np.setdiff1d(np.arange(n_theta), known_index)
+    free = ca.MX.sym("free", len(free_index))
+    slack = ca.MX.sym("slack")
+    known_sym = ca.MX.sym("known", len(known_index))
+    poses = ca.MX.sym("poses", 12, capacity)
+    weights = ca.MX.sym("weights", 1, capacity)
+    active = ca.MX.sym("active", 12, ACTIVE_SLOTS)
+    active_mask = ca.MX.sym("active_mask", 1, ACTIVE_SLOTS)
+    scale = ca.MX.sym("scale")
+    parts = [None] * n_theta
+    for k, i in enumerate(free_index):
+        parts[i] = free[k]
+    for k, i in enumerate(known_index):
+        parts[i] = known_sym[k]
+    theta = ca.vertcat(*parts)
+
+    h = cls.residual_function()
+    rows = h.map(capacity)(theta, poses) / scale
+    mean_sq = ca.sum2(weights * ca.sum1(rows**2)) / ca.sum2(weights)
+    theta_sx = ca.SX.sym("theta", n_theta)
+    named = cls.symbolic_params(theta_sx)
+    beta = ca.Function("beta", [theta_sx], [cls.regularization(named)])
+    equality = ca.Function("eq", [theta_sx], [_equality_rows(cls, named, known)])
+    objective = mean_sq + beta(theta) / scale**2 + SLACK_WEIGHT * slack
+    active_rows = ca.vec(ca.repmat(active_mask, cls.n_rows, 1) * h.map(ACTIVE_SLOTS)(theta, active))
+    eq_rows = equality(theta)
+    g = ca.vertcat(active_rows / scale - slack, active_rows / scale + slack, eq_rows)
+    nlp = {
+        "x": ca.vertcat(free, slack),
+        "p": ca.vertcat(known_sym, ca.vec(poses), weights.T, ca.vec(active), active_mask.T, scale),
+        "f": objective,
+        "g": g,
+    }
+    solver = ca.nlpsol(f"fit_{cls.type}", "ipopt", nlp, IPOPT_OPTIONS)
+    return _Problem(cls, known, capacity, free_index, known_index, solver, eq_rows.shape[0])
+
+
+def _solve(problem: _Problem, theta: Array, known: Params, columns: Array, weights: Array,
+           scale: float) -> tuple[Array, dict]:  # fmt: skip
+    """One exact solve: IPOPT on the active set, repeated until no other frame violates it."""
+    cls, n, cap = problem.cls, columns.shape[1], problem.capacity
+    padded = np.concatenate([columns, np.repeat(columns[:, :1], cap - n, axis=1)], axis=1)
+    w = np.concatenate([weights, np.zeros(cap - n)])
+    n_rows = cls.n_rows
+    lbg = np.concatenate([np.full(2 * n_rows * ACTIVE_SLOTS, -np.inf), np.zeros(problem.n_eq)])
+    lbg[n_rows * ACTIVE_SLOTS : 2 * n_rows * ACTIVE_SLOTS] = 0.0
+    ubg = np.concatenate([np.zeros(n_rows * ACTIVE_SLOTS), np.full(n_rows * ACTIVE_SLOTS, np.inf),
+                          np.zeros(problem.n_eq)])  # fmt: skip
+    known_vec = theta[problem.known_index]
+    chosen = np.zeros(0, dtype=np.int64)
+    iterations = 0
+    for _ in range(5):
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        chosen = _active_set(chosen, worst, scale)
+        act = np.repeat(columns[:, :1], ACTIVE_SLOTS, axis=1)
+        act[:, : len(chosen)] = columns[:, chosen]
+        mask = np.zeros(ACTIVE_SLOTS)
+        mask[: len(chosen)] = 1.0
+        x0 = np.concatenate([theta[problem.free_index], [worst.max() / scale]])
+        p = np.concatenate([known_vec, padded.ravel(order="F"), w, act.ravel(order="F"), mask,
+                            [scale]])  # fmt: skip
+        sol = problem.solver(x0=x0, p=p, lbx=np.r_[np.full(len(x0) - 1, -np.inf), 0.0],
+                             lbg=lbg, ubg=ubg)  # fmt: skip
+        stats = problem.solver.stats()
+        iterations += stats["iter_count"]
+        x = np.asarray(sol["x"]).ravel()
+        theta = theta.copy()
+        theta[problem.free_index] = x[:-1]
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        if worst.max() <= x[-1] * scale * (1 + 1e-6) + 1e-12:
+            break
+    stats = dict(stats, iter_count=iterations)
+    return theta, stats
+
+
+def _active_set(chosen: Array, worst: Array, scale: float) -> Array:
+    """The frames with the largest |h| (keeping earlier ones while there is room)."""
+    order = np.argsort(-worst)
+    new = [i for i in order[:ACTIVE_SLOTS] if i not in set(chosen.tolist())]
+    keep = [i for i in chosen.tolist() if worst[i] > 0.5 * worst.max()]
+    return np.asarray((new + keep)[:ACTIVE_SLOTS], dtype=np.int64)
+
+
+def _row_max(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    fun = cls.residual_function().map(columns.shape[1])
+    return np.abs(np.asarray(fun(theta, columns))).max(axis=0)
+
+
+# --- robust (trimmed) fitting ---------------------------------------------------------------
+
+
+def _robust_scale(norms: Array, n_rows: int) -> float:
+    """Noise scale from per-frame residual norms: median / median of chi(n_rows) [m]."""
+    return max(float(np.median(norms)) / chi.median(n_rows), 1e-7)
+
+
+def _robust_solve(problem: _Problem, poses: Array, keypoints: Array | None, known: Params
+                  ) -> tuple[Array, Array, dict]:  # fmt: skip
+    cls = problem.cls
+    columns = pose_columns(poses)
+    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
+    theta = _guess(cls, poses, keypoints, known)
+    norms = _norms(cls, theta, columns)
+    half = norms <= np.median(norms)
+    if half.sum() >= MIN_FRAMES:
+        theta = _guess(cls, poses[half], keypoints, known)
+        norms = _norms(cls, theta, columns)
+    inliers = norms <= cutoff * _robust_scale(norms, cls.n_rows)
+    stats: dict = {}
+    total = 0
+    for _ in range(4):
+        scale = _robust_scale(norms[inliers], cls.n_rows)
+        theta, stats = _solve(problem, theta, known, columns, inliers.astype(float), scale)
+        total += stats["iter_count"]
+        norms = _norms(cls, theta, columns)
+        new = norms <= cutoff * _robust_scale(norms, cls.n_rows)
+        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return theta, inliers, dict(stats, iter_count=total)
+
+
+def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
+    guess = cls.initial_guess(poses, keypoints)
+    return cls.flatten({**guess, **known})
+
+
+def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    fun = cls.residual_function().map(columns.shape[1])
+    return np.linalg.norm(np.asarray(fun(theta, columns)), axis=0)
+
+
+# --- uncertainty ----------------------------------------------------------------------------
+
+
+@cache
+def _theta_jacobian(cls: type[Constraint]) -> ca.Function:
+    """(theta, pose) -> (h (n_rows,), dh/dtheta (n_rows, n_params)) for one frame."""
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    h = cls.residual_function()(theta, pose)
+    return ca.Function(f"dh_{cls.type}", [theta, pose], [h, ca.jacobian(h, theta)])
+
+
+def _linearize(problem: _Problem, theta: Array, columns: Array) -> tuple[Array, Array]:
+    """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
+    cls, n = problem.cls, columns.shape[1]
+    h, J = _theta_jacobian(cls).map(n)(theta, columns)
+    h = np.asarray(h).T
+    J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
+    return h, J[:, :, problem.free_index]
+
+
+def _constraint_basis(problem: _Problem, theta: Array) -> Array:
+    """Basis (n_free, k) of parameter steps that keep the equality rows (unit norm, gauge)."""
+    n_free = len(problem.free_index)
+    if problem.n_eq == 0:
+        return np.eye(n_free)
+    cls = problem.cls
+    sym = ca.SX.sym("theta", cls.n_params())
+    rows = _equality_rows(cls, cls.symbolic_params(sym), problem.known)
+    A = np.asarray(ca.Function("A", [sym], [ca.jacobian(rows, sym)])(theta))
+    A = A[:, problem.free_index]
+    _, s, Vt = np.linalg.svd(A)
+    rank = int(np.sum(s > 1e-9 * max(s.max(), 1.0)))
+    return Vt[rank:].T
+
+
+def _block_length(series: Array) -> int:
+    """Integrated autocorrelation time (Sokal's window, c = 5), rounded up: block length."""
+    x = series - series.mean()
+    n = len(x)
+    if n < 4 or not np.any(x):
+        return 1
+    spectrum = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    acf = acf / acf[0]
+    tau = 1.0
+    for window in range(1, n):
+        tau = 1.0 + 2.0 * acf[1 : window + 1].sum()
+        if window >= 5.0 * tau:
+            break
+    return int(np.clip(np.ceil(tau), 1, max(1, n // 4)))
+
+
+def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator) -> Array:
+    """Frame multiplicities of one moving-block bootstrap replicate (demos resampled too)."""
+    ids = np.unique(groups)
+    chosen = rng.choice(ids, size=len(ids), replace=True) if len(ids) > 1 else ids
+    weights = np.zeros(len(groups))
+    for g in chosen:
+        index = np.flatnonzero(groups == g)
+        n, length = len(index), blocks[g]
+        starts = rng.integers(0, n - length + 1, size=int(np.ceil(n / length)))
+        picks = (starts[:, None] + np.arange(length)).ravel()[:n]
+        np.add.at(weights, index[picks], 1.0)
+    return weights
+
+
+def _white_and_smooth(h: Array, groups: Array) -> tuple[float, float]:
+    """Split residual variance into white noise and a part smooth in time, [m^2] each.
+
+    White: robust variance of the first differences / 2 within each demo; smooth: the rest.
+    """
+    diffs = [np.diff(h[groups == g], axis=0) for g in np.unique(groups)]
+    diffs = np.concatenate([d for d in diffs if len(d)]).ravel()
+    white = (1.4826 * np.median(np.abs(diffs - np.median(diffs)))) ** 2 / 2.0
+    total = float(np.mean(h**2))
+    return white, max(total - white, 0.0)
+
+
+def _covariance(problem: _Problem, theta: Array, poses: Array, groups: Array,
+                random_state: int) -> tuple[dict[str, Array], float]:  # fmt: skip
+    """Covariance per fitted parameter, and the white-noise scale of the residual [m].
+
+    ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits on moving-block
+    bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
+    resampled as clusters when there are several). ``C_sys``: the residual's smooth-in-time part
+    (variance ``s2``) may be model or calibration error that averaging frames does not remove, so
+    it is propagated as ``s2 (J^T J)^-1 N / G`` -- one independent realization per demo (G demos).
+    """
+    cls = problem.cls
+    columns = pose_columns(poses)
+    Z = _constraint_basis(problem, theta)
+    h, J = _linearize(problem, theta, columns)
+    white, smooth = _white_and_smooth(h, groups)
+    Jz = J @ Z
+    info = np.einsum("nmi,nmj->ij", Jz, Jz)
+    info_inv = Z @ np.linalg.pinv(info) @ Z.T
+    n_groups = len(np.unique(groups))
+    c_sys = smooth * info_inv * len(poses) / n_groups
+    norms = np.linalg.norm(h, axis=1)
+    blocks = {g: _block_length(norms[groups == g]) for g in np.unique(groups)}
+    rng = np.random.default_rng(random_state)
+    weights = np.stack([_bootstrap_weights(groups, blocks, rng) for _ in range(BOOTSTRAP_REPLICATES)])
+    H = np.einsum("bn,nmi,nmj->bij", weights, Jz, Jz)
+    g = np.einsum("bn,nmi,nm->bi", weights, Jz, h)
+    steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
+    c_boot = np.atleast_2d(np.cov(steps.T))
+    total = c_boot + c_sys
+    out: dict[str, Array] = {}
+    start = 0
+    for param in cls.params:
+        if param.name in problem.known:
+            continue
+        out[param.name] = total[start : start + param.size, start : start + param.size]
+        start += param.size
+    return out, float(np.sqrt(white))
+
+
+def _judge(cls: type[Constraint], covariance: dict[str, Array]) -> tuple[bool, str]:
+    """Determined when every fitted parameter's 95 % half-width is within its tolerance."""
+    unit = {p.name for p in cls.params if p.unit_norm}
+    loose = []
+    for name, cov in covariance.items():
+        cov = np.atleast_2d(cov)
+        if not np.all(np.isfinite(cov)):
+            loose.append(f"{name} (unbounded)")
+            continue
+        half = float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0) * chi2.ppf(CONFIDENCE, len(cov))))
+        if name in unit and half > DIRECTION_TOLERANCE:
+            loose.append(f"{name} (+-{np.degrees(half):.1f} deg)")
+        elif name not in unit and half > LENGTH_TOLERANCE:
+            loose.append(f"{name} (+-{100 * half:.1f} cm)")
+    if not loose:
+        return True, ""
+    advice = (
+        f"the frames do not determine {', '.join(loose)} at 95 %: "
+        f"{MOTION_ADVICE[cls.type]}, or give the parameter as known"
+    )
+    return False, advice
