@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -50,6 +50,9 @@ LENGTH_TOLERANCE = 0.01
 DIRECTION_TOLERANCE = 0.035
 BOOTSTRAP_REPLICATES = 64
 ACTIVE_SLOTS = 16
+MAX_SQP_STEPS = 10
+#: The SQP stops when no parameter moves more than this [m, or unitless for a normal].
+STEP_TOLERANCE = 1e-7
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "print_time": 0,
@@ -57,6 +60,8 @@ IPOPT_OPTIONS = {
     "ipopt.max_iter": 200,
     "ipopt.tol": 1e-8,
     "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_init": 1e-5,
+    "expand": True,
 }
 
 #: What motion would pin each type down, for ``ConstraintFit.advice``.
@@ -143,6 +148,8 @@ def fit_constraint(
     known: Mapping[str, ArrayLike] | None = None,
     groups: ArrayLike | None = None,
     random_state: int = 0,
+    polish: bool = True,
+    uncertainty: bool = True,
 ) -> ConstraintFit:
     """Fit constraint type ``kind`` to the frames of one mode.
 
@@ -154,6 +161,9 @@ def fit_constraint(
     known : parameter values to hold fixed, e.g. ``{"radius": 0.28}`` [m]
     groups : (N,) int, the demonstration each frame comes from (for the bootstrap over demos)
     random_state : seed of the bootstrap
+    polish : run the IPOPT problem (H-infinity slack) after the Gauss-Newton trimming rounds;
+        False is a quick screening fit (the type selection uses it for every candidate)
+    uncertainty : compute the covariance and ``determined`` (False: empty, not determined)
 
     Returns
     -------
@@ -174,13 +184,16 @@ def fit_constraint(
     if cls.n_rows == 0:
         return _free_fit(kind, len(poses))
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
-    problem = _problem(cls, tuple(sorted(known_values)), _capacity(len(poses)))
-    theta, inliers, stats = _robust_solve(problem, poses, kp, known_values)
+    model = _model(cls, tuple(sorted(known_values)))
+    theta, inliers, stats = _trimmed_fit(model, poses, kp, known_values, polish)
     params = cls.canonical(cls.unflatten(theta))
     theta = cls.flatten(params)
     norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
-    covariance, noise = _covariance(problem, theta, poses[inliers], groups[inliers], random_state)
-    determined, advice = _judge(cls, covariance)
+    if uncertainty:
+        covariance, noise = _covariance(model, theta, poses[inliers], groups[inliers], random_state)
+        determined, advice = _judge(cls, covariance)
+    else:
+        covariance, noise, determined, advice = {}, 0.0, False, "uncertainty not computed"
     return ConstraintFit(
         type=kind,
         params=params,
@@ -238,32 +251,18 @@ def _free_fit(kind: str, n: int) -> ConstraintFit:
     )  # fmt: skip
 
 
-# --- the NLP --------------------------------------------------------------------------------
+# --- the parameter model (no frames): index maps, equality rows, regularization ----------
 
 
-def _capacity(n: int) -> int:
-    """Frame slots of a cached solver: the next power of two (at most 2x wasted work)."""
-    return max(64, 1 << (n - 1).bit_length())
-
-
-@dataclass(frozen=True)
-class _Problem:
+@dataclass(frozen=True, eq=False)  # hashed by identity: one instance per (type, known)
+class _Model:
     cls: type[Constraint]
     known: tuple[str, ...]
-    capacity: int
     free_index: Array  # positions of the fitted entries in the full theta vector
     known_index: Array
-    solver: ca.Function
     n_eq: int
-
-    def full_theta(self, free: Array, known: Params) -> Array:
-        theta = np.zeros(self.cls.n_params())
-        theta[self.free_index] = free
-        if self.known:
-            theta[self.known_index] = np.concatenate(
-                [np.atleast_1d(known[name]) for name in self.known]
-            )
-        return theta
+    #: theta -> (eq rows, d eq / d free, beta, d beta / d free, d2 beta / d free2)
+    aux: ca.Function
 
 
 def _param_index(cls: type[Constraint], names: tuple[str, ...]) -> Array:
@@ -276,6 +275,7 @@ def _param_index(cls: type[Constraint], names: tuple[str, ...]) -> Array:
 
 
 def _equality_rows(cls: type[Constraint], theta: dict, known: tuple[str, ...]) -> ca.SX:
+    """Unit norm of fitted unit-norm parameters, and the gauge unless a gauge parameter is known."""
     rows = [ca.sumsqr(theta[p.name]) - 1 for p in cls.params if p.unit_norm and p.name not in known]
     if cls.gauge_params and not set(cls.gauge_params) & set(known):
         rows.append(cls.gauge(theta))
@@ -283,143 +283,26 @@ def _equality_rows(cls: type[Constraint], theta: dict, known: tuple[str, ...]) -
 
 
 @cache
-def _problem(cls: type[Constraint], known: tuple[str, ...], capacity: int) -> _Problem:
-    """Build (once per type, known names and capacity) the IPOPT solver described above."""
-    n_theta = cls.n_params()
+def _model(cls: type[Constraint], known: tuple[str, ...]) -> _Model:
     known_index = _param_index(cls, known)
-    free_index = np.setdiff1d(np.arange(n_theta), known_index)
-    free = ca.MX.sym("free", len(free_index))
-    slack = ca.MX.sym("slack")
-    known_sym = ca.MX.sym("known", len(known_index))
-    poses = ca.MX.sym("poses", 12, capacity)
-    weights = ca.MX.sym("weights", 1, capacity)
-    active = ca.MX.sym("active", 12, ACTIVE_SLOTS)
-    active_mask = ca.MX.sym("active_mask", 1, ACTIVE_SLOTS)
-    scale = ca.MX.sym("scale")
-    parts = [None] * n_theta
-    for k, i in enumerate(free_index):
-        parts[i] = free[k]
-    for k, i in enumerate(known_index):
-        parts[i] = known_sym[k]
-    theta = ca.vertcat(*parts)
-
-    h = cls.residual_function()
-    rows = h.map(capacity)(theta, poses) / scale
-    mean_sq = ca.sum2(weights * ca.sum1(rows**2)) / ca.sum2(weights)
-    theta_sx = ca.SX.sym("theta", n_theta)
-    named = cls.symbolic_params(theta_sx)
-    beta = ca.Function("beta", [theta_sx], [cls.regularization(named)])
-    equality = ca.Function("eq", [theta_sx], [_equality_rows(cls, named, known)])
-    objective = mean_sq + beta(theta) / scale**2 + SLACK_WEIGHT * slack
-    active_rows = ca.vec(ca.repmat(active_mask, cls.n_rows, 1) * h.map(ACTIVE_SLOTS)(theta, active))
-    eq_rows = equality(theta)
-    g = ca.vertcat(active_rows / scale - slack, active_rows / scale + slack, eq_rows)
-    nlp = {
-        "x": ca.vertcat(free, slack),
-        "p": ca.vertcat(known_sym, ca.vec(poses), weights.T, ca.vec(active), active_mask.T, scale),
-        "f": objective,
-        "g": g,
-    }
-    solver = ca.nlpsol(f"fit_{cls.type}", "ipopt", nlp, IPOPT_OPTIONS)
-    return _Problem(cls, known, capacity, free_index, known_index, solver, eq_rows.shape[0])
+    free_index = np.setdiff1d(np.arange(cls.n_params()), known_index)
+    theta = ca.SX.sym("theta", cls.n_params())
+    named = cls.symbolic_params(theta)
+    free = theta[free_index.tolist()]
+    eq = _equality_rows(cls, named, known)
+    beta = cls.regularization(named)
+    grad, hess = ca.jacobian(beta, free), ca.hessian(beta, free)[0]
+    aux = ca.Function(f"aux_{cls.type}", [theta], [eq, ca.jacobian(eq, free), beta, grad, hess])
+    return _Model(cls, known, free_index, known_index, eq.shape[0], aux)
 
 
-def _solve(problem: _Problem, theta: Array, known: Params, columns: Array, weights: Array,
-           scale: float) -> tuple[Array, dict]:  # fmt: skip
-    """One exact solve: IPOPT on the active set, repeated until no other frame violates it."""
-    cls, n, cap = problem.cls, columns.shape[1], problem.capacity
-    padded = np.concatenate([columns, np.repeat(columns[:, :1], cap - n, axis=1)], axis=1)
-    w = np.concatenate([weights, np.zeros(cap - n)])
-    n_rows = cls.n_rows
-    lbg = np.concatenate([np.full(2 * n_rows * ACTIVE_SLOTS, -np.inf), np.zeros(problem.n_eq)])
-    lbg[n_rows * ACTIVE_SLOTS : 2 * n_rows * ACTIVE_SLOTS] = 0.0
-    ubg = np.concatenate([np.zeros(n_rows * ACTIVE_SLOTS), np.full(n_rows * ACTIVE_SLOTS, np.inf),
-                          np.zeros(problem.n_eq)])  # fmt: skip
-    known_vec = theta[problem.known_index]
-    chosen = np.zeros(0, dtype=np.int64)
-    iterations = 0
-    for _ in range(5):
-        worst = _row_max(cls, theta, columns) * (weights > 0)
-        chosen = _active_set(chosen, worst, scale)
-        act = np.repeat(columns[:, :1], ACTIVE_SLOTS, axis=1)
-        act[:, : len(chosen)] = columns[:, chosen]
-        mask = np.zeros(ACTIVE_SLOTS)
-        mask[: len(chosen)] = 1.0
-        x0 = np.concatenate([theta[problem.free_index], [worst.max() / scale]])
-        p = np.concatenate([known_vec, padded.ravel(order="F"), w, act.ravel(order="F"), mask,
-                            [scale]])  # fmt: skip
-        sol = problem.solver(x0=x0, p=p, lbx=np.r_[np.full(len(x0) - 1, -np.inf), 0.0],
-                             lbg=lbg, ubg=ubg)  # fmt: skip
-        stats = problem.solver.stats()
-        iterations += stats["iter_count"]
-        x = np.asarray(sol["x"]).ravel()
-        theta = theta.copy()
-        theta[problem.free_index] = x[:-1]
-        worst = _row_max(cls, theta, columns) * (weights > 0)
-        if worst.max() <= x[-1] * scale * (1 + 1e-6) + 1e-12:
-            break
-    stats = dict(stats, iter_count=iterations)
-    return theta, stats
-
-
-def _active_set(chosen: Array, worst: Array, scale: float) -> Array:
-    """The frames with the largest |h| (keeping earlier ones while there is room)."""
-    order = np.argsort(-worst)
-    new = [i for i in order[:ACTIVE_SLOTS] if i not in set(chosen.tolist())]
-    keep = [i for i in chosen.tolist() if worst[i] > 0.5 * worst.max()]
-    return np.asarray((new + keep)[:ACTIVE_SLOTS], dtype=np.int64)
-
-
-def _row_max(cls: type[Constraint], theta: Array, columns: Array) -> Array:
-    fun = cls.residual_function().map(columns.shape[1])
-    return np.abs(np.asarray(fun(theta, columns))).max(axis=0)
-
-
-# --- robust (trimmed) fitting ---------------------------------------------------------------
-
-
-def _robust_scale(norms: Array, n_rows: int) -> float:
-    """Noise scale from per-frame residual norms: median / median of chi(n_rows) [m]."""
-    return max(float(np.median(norms)) / chi.median(n_rows), 1e-7)
-
-
-def _robust_solve(problem: _Problem, poses: Array, keypoints: Array | None, known: Params
-                  ) -> tuple[Array, Array, dict]:  # fmt: skip
-    cls = problem.cls
-    columns = pose_columns(poses)
-    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
-    theta = _guess(cls, poses, keypoints, known)
-    norms = _norms(cls, theta, columns)
-    half = norms <= np.median(norms)
-    if half.sum() >= MIN_FRAMES:
-        theta = _guess(cls, poses[half], keypoints, known)
-        norms = _norms(cls, theta, columns)
-    inliers = norms <= cutoff * _robust_scale(norms, cls.n_rows)
-    stats: dict = {}
-    total = 0
-    for _ in range(4):
-        scale = _robust_scale(norms[inliers], cls.n_rows)
-        theta, stats = _solve(problem, theta, known, columns, inliers.astype(float), scale)
-        total += stats["iter_count"]
-        norms = _norms(cls, theta, columns)
-        new = norms <= cutoff * _robust_scale(norms, cls.n_rows)
-        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
-            break
-        inliers = new
-    return theta, inliers, dict(stats, iter_count=total)
-
-
-def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
-    guess = cls.initial_guess(poses, keypoints)
-    return cls.flatten({**guess, **known})
-
-
-def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
-    fun = cls.residual_function().map(columns.shape[1])
-    return np.linalg.norm(np.asarray(fun(theta, columns)), axis=0)
-
-
-# --- uncertainty ----------------------------------------------------------------------------
+def _linearize(model: _Model, theta: Array, columns: Array) -> tuple[Array, Array]:
+    """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
+    cls, n = model.cls, columns.shape[1]
+    h, J = _theta_jacobian(cls).map(n)(theta, columns)
+    h = np.asarray(h).T
+    J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
+    return h, J[:, :, model.free_index]
 
 
 @cache
@@ -431,28 +314,262 @@ def _theta_jacobian(cls: type[Constraint]) -> ca.Function:
     return ca.Function(f"dh_{cls.type}", [theta, pose], [h, ca.jacobian(h, theta)])
 
 
-def _linearize(problem: _Problem, theta: Array, columns: Array) -> tuple[Array, Array]:
-    """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
-    cls, n = problem.cls, columns.shape[1]
-    h, J = _theta_jacobian(cls).map(n)(theta, columns)
-    h = np.asarray(h).T
-    J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
-    return h, J[:, :, problem.free_index]
+@lru_cache(maxsize=32)
+def _residual_map(cls: type[Constraint], n: int) -> ca.Function:
+    return cls.residual_function().map(n)
 
 
-def _constraint_basis(problem: _Problem, theta: Array) -> Array:
+def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    """Per-frame residual norms (N,) [m] for pose columns (12, N)."""
+    rows = _residual_map(cls, columns.shape[1])(theta, columns)
+    return np.linalg.norm(np.asarray(rows), axis=0)
+
+
+def _constraint_basis(model: _Model, theta: Array) -> Array:
     """Basis (n_free, k) of parameter steps that keep the equality rows (unit norm, gauge)."""
-    n_free = len(problem.free_index)
-    if problem.n_eq == 0:
+    n_free = len(model.free_index)
+    if model.n_eq == 0:
         return np.eye(n_free)
-    cls = problem.cls
-    sym = ca.SX.sym("theta", cls.n_params())
-    rows = _equality_rows(cls, cls.symbolic_params(sym), problem.known)
-    A = np.asarray(ca.Function("A", [sym], [ca.jacobian(rows, sym)])(theta))
-    A = A[:, problem.free_index]
+    A = np.asarray(model.aux(theta)[1])
     _, s, Vt = np.linalg.svd(A)
     rank = int(np.sum(s > 1e-9 * max(s.max(), 1.0)))
     return Vt[rank:].T
+
+
+# --- Gauss-Newton (trimming rounds, cross-validation) --------------------------------------
+
+
+@cache
+def _normal_equations(cls: type[Constraint]) -> ca.Function:
+    """(theta, pose, w) -> (w |h|^2, w J^T h, w J^T J) for one frame, J = dh/dtheta."""
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    weight = ca.SX.sym("weight")
+    h = cls.residual_function()(theta, pose)
+    J = ca.jacobian(h, theta)
+    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * (J.T @ J)]
+    return ca.Function(f"normal_{cls.type}", [theta, pose, weight], terms)
+
+
+@lru_cache(maxsize=32)
+def _normal_map(cls: type[Constraint], n: int) -> ca.Function:
+    """:func:`_normal_equations` summed over n frames inside CasADi (map with reduction)."""
+    return _normal_equations(cls).map(n, [True, False, False], [True, True, True])
+
+
+def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
+                  steps: int = 30) -> Array:  # fmt: skip
+    """Minimize ``sum w |h|^2 + W beta`` s.t. the equality rows, by Gauss-Newton SQP steps.
+
+    Each step solves the KKT system of the linearized rows and equality constraints; a step
+    that does not lower the merit (cost + squared equality violation) is halved.
+    """
+    total = weights.sum()
+    normal = _normal_map(model.cls, columns.shape[1])
+    free = model.free_index
+
+    def evaluate(th: Array):
+        cost, grad, hess = normal(th, columns, weights[None, :])
+        eq, A, beta, beta_grad, beta_hess = (np.asarray(x) for x in model.aux(th))
+        value = float(cost) + total * beta.item()
+        merit = value + 1e-2 * total * float(np.sum(eq**2))
+        g = 2.0 * np.asarray(grad).ravel()[free] + total * beta_grad.ravel()
+        H = 2.0 * np.asarray(hess)[np.ix_(free, free)] + total * beta_hess
+        return merit, g, H, eq.ravel(), A
+
+    current, g, H, eq, A = evaluate(theta)
+    for _ in range(steps):
+        H = H + 1e-9 * np.trace(H) / len(H) * np.eye(len(H))
+        kkt = np.block([[H, A.T], [A, np.zeros((len(A), len(A)))]])
+        step = np.linalg.lstsq(kkt, -np.concatenate([g, eq]), rcond=None)[0][: len(H)]
+        for _ in range(8):
+            trial = theta.copy()
+            trial[free] += step
+            new = evaluate(trial)
+            if np.isfinite(new[0]) and new[0] <= current:
+                break
+            step = 0.5 * step
+        else:
+            break
+        done = current - new[0] <= 1e-12 * max(current, 1e-30)
+        theta, (current, g, H, eq, A) = trial, new
+        if done:
+            break
+    return theta
+
+
+def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str, ArrayLike] | None
+                       = None, *, folds: int = 5) -> Array:  # fmt: skip
+    """Per-frame residual norms [m] of the inlier frames, each predicted by a refit without it.
+
+    The inliers are cut into ``folds`` contiguous blocks; for each block the parameters are
+    refitted on the other blocks (Gauss-Newton from ``fit``, same known parameters and gauge) and
+    the block's residuals are evaluated. Used by the type selection.
+    """
+    cls = get_constraint(fit.type)
+    model = _model(cls, tuple(sorted(_check_known(cls, known))))
+    columns = pose_columns(check_poses(poses)[fit.inliers])
+    theta = cls.flatten(fit.params)
+    edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)
+    out = []
+    for start, stop in zip(edges[:-1], edges[1:], strict=True):
+        weights = np.ones(columns.shape[1])
+        weights[start:stop] = 0.0
+        refit = _gauss_newton(model, theta, columns, weights, steps=5)
+        out.append(_norms(cls, refit, columns[:, start:stop]))
+    return np.concatenate(out)
+
+
+# --- robust (trimmed) fitting ---------------------------------------------------------------
+
+
+def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
+    """Noise scale [m] from per-frame residual norms: a quantile / that quantile of chi(n_rows)."""
+    return max(float(np.quantile(norms, quantile)) / chi.ppf(quantile, n_rows), 1e-7)
+
+
+def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
+                 polish: bool) -> tuple[Array, Array, dict]:  # fmt: skip
+    """Trimmed fit: best-half start, Gauss-Newton trimming rounds, then IPOPT if ``polish``.
+
+    The first inlier set keeps frames within the cutoff of a scale from the 25 % quantile of the
+    residuals (robust to up to 75 % outliers); later rounds use the inliers' median.
+    """
+    cls = model.cls
+    columns = pose_columns(poses)
+    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
+    theta = _guess(cls, poses, keypoints, known)
+    norms = _norms(cls, theta, columns)
+    half = norms <= np.median(norms)
+    if half.sum() >= MIN_FRAMES:
+        theta = _guess(cls, poses[half], keypoints, known)
+        norms = _norms(cls, theta, columns)
+    inliers = norms <= cutoff * _robust_scale(norms, cls.n_rows, 0.25)
+    stats = {"success": True, "return_status": "gauss_newton", "iter_count": 0}
+    for _ in range(2 if polish else 1):
+        theta, inliers, norms = _trim_rounds(model, theta, columns, inliers, cutoff)
+        if not polish:
+            break
+        scale = _robust_scale(norms[inliers], cls.n_rows)
+        theta, stats = _polish(model, theta, columns, inliers.astype(float), scale, stats)
+        norms = _norms(cls, theta, columns)
+        new = norms <= cutoff * _robust_scale(norms[inliers], cls.n_rows)
+        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return theta, inliers, stats
+
+
+def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cutoff: float
+                 ) -> tuple[Array, Array, Array]:  # fmt: skip
+    """Gauss-Newton on the inliers, re-select inliers, until the set is stable (<= 6 rounds)."""
+    for _ in range(6):
+        theta = _gauss_newton(model, theta, columns, inliers.astype(float))
+        norms = _norms(model.cls, theta, columns)
+        new = norms <= cutoff * _robust_scale(norms[inliers], model.cls.n_rows)
+        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return theta, inliers, norms
+
+
+def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
+    guess = cls.initial_guess(poses, keypoints)
+    return cls.flatten({**guess, **known})
+
+
+# --- the IPOPT problem ------------------------------------------------------------------------
+
+
+@cache
+def _solver(model: _Model) -> ca.Function:
+    """The IPOPT subproblem at theta_k (built once per type and known names; see the docstring).
+
+    ``sum_t w_t |h_t(theta_k + d)|^2`` enters through its exact value ``c``, gradient ``2 b``
+    and Gauss-Newton Hessian ``2 A`` at theta_k, summed over all frames beforehand by the
+    mapped, reduced :func:`_normal_equations`; the slack rows and the equality rows are exact.
+    """
+    cls = model.cls
+    n_free, n_theta = len(model.free_index), cls.n_params()
+    step = ca.MX.sym("step", n_free)
+    slack = ca.MX.sym("slack")
+    base = ca.MX.sym("theta_k", n_theta)
+    A = ca.MX.sym("A", n_free, n_free)
+    b = ca.MX.sym("b", n_free)
+    c = ca.MX.sym("c")
+    total = ca.MX.sym("W")
+    active = ca.MX.sym("active", 12, ACTIVE_SLOTS)
+    mask = ca.MX.sym("mask", 1, ACTIVE_SLOTS)
+    scale = ca.MX.sym("scale")
+    selector = np.zeros((n_theta, n_free))
+    selector[model.free_index, np.arange(n_free)] = 1.0
+    theta = base + ca.DM(selector) @ step
+    sum_sq = c + 2 * ca.dot(b, step) + ca.bilin(A, step, step)
+    eq, _, beta, _, _ = model.aux(theta)
+    objective = sum_sq / (total * scale**2) + beta / scale**2 + SLACK_WEIGHT * slack
+    rows = ca.repmat(mask, cls.n_rows, 1) * cls.residual_function().map(ACTIVE_SLOTS)(theta, active)
+    rows = ca.vec(rows) / scale
+    nlp = {
+        "x": ca.vertcat(step, slack),
+        "p": ca.vertcat(base, ca.vec(A), b, c, total, ca.vec(active), mask.T, scale),
+        "f": objective,
+        "g": ca.vertcat(rows - slack, rows + slack, eq),
+    }
+    return ca.nlpsol(f"fit_{cls.type}", "ipopt", nlp, IPOPT_OPTIONS)
+
+
+def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: float,
+            previous: dict) -> tuple[Array, dict]:  # fmt: skip
+    """SQP: IPOPT on the subproblem at theta_k, until the step vanishes and no frame outside
+    the active set exceeds the slack."""
+    cls, free = model.cls, model.free_index
+    solver = _solver(model)
+    normal = _normal_map(cls, columns.shape[1])
+    slots = cls.n_rows * ACTIVE_SLOTS
+    lbg = np.concatenate([np.full(slots, -np.inf), np.zeros(slots + model.n_eq)])
+    ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
+    lbx = np.r_[np.full(len(free), -np.inf), 0.0]
+    chosen = np.zeros(0, dtype=np.int64)
+    iterations, stats = previous["iter_count"], {}
+    for _ in range(MAX_SQP_STEPS):
+        c, b, A = normal(theta, columns, weights[None, :])
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        chosen = _active_set(chosen, worst)
+        act = np.repeat(columns[:, chosen[:1]], ACTIVE_SLOTS, axis=1)
+        act[:, : len(chosen)] = columns[:, chosen]
+        mask = np.zeros(ACTIVE_SLOTS)
+        mask[: len(chosen)] = 1.0
+        p = np.concatenate([theta, np.asarray(A)[np.ix_(free, free)].ravel(order="F"),
+                            np.asarray(b).ravel()[free], [float(c), weights.sum()],
+                            act.ravel(order="F"), mask, [scale]])  # fmt: skip
+        x0 = np.r_[np.zeros(len(free)), worst.max() / scale]
+        sol = solver(x0=x0, p=p, lbx=lbx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        iterations += stats["iter_count"]
+        x = np.asarray(sol["x"]).ravel()
+        theta = theta.copy()
+        theta[free] += x[:-1]
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        small = np.max(np.abs(x[:-1]), initial=0.0) <= STEP_TOLERANCE
+        if small and worst.max() <= x[-1] * scale * (1 + 1e-6) + 1e-12:
+            break
+    return theta, dict(stats, iter_count=iterations)
+
+
+def _active_set(chosen: Array, worst: Array) -> Array:
+    """The frames with the largest |h| (keeping earlier ones that are still large)."""
+    before = set(chosen.tolist())
+    new = [i for i in np.argsort(-worst)[:ACTIVE_SLOTS].tolist() if i not in before]
+    keep = [i for i in before if worst[i] > 0.5 * worst.max()]
+    return np.asarray((keep + new)[:ACTIVE_SLOTS], dtype=np.int64)
+
+
+def _row_max(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    """Per-frame largest |row| (N,) [m]."""
+    return np.abs(np.asarray(_residual_map(cls, columns.shape[1])(theta, columns))).max(axis=0)
+
+
+# --- uncertainty ----------------------------------------------------------------------------
 
 
 def _block_length(series: Array) -> int:
@@ -498,20 +615,20 @@ def _white_and_smooth(h: Array, groups: Array) -> tuple[float, float]:
     return white, max(total - white, 0.0)
 
 
-def _covariance(problem: _Problem, theta: Array, poses: Array, groups: Array,
+def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
                 random_state: int) -> tuple[dict[str, Array], float]:  # fmt: skip
     """Covariance per fitted parameter, and the white-noise scale of the residual [m].
 
-    ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits on moving-block
-    bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
+    ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits
+    on moving-block bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
     resampled as clusters when there are several). ``C_sys``: the residual's smooth-in-time part
     (variance ``s2``) may be model or calibration error that averaging frames does not remove, so
     it is propagated as ``s2 (J^T J)^-1 N / G`` -- one independent realization per demo (G demos).
     """
-    cls = problem.cls
+    cls = model.cls
     columns = pose_columns(poses)
-    Z = _constraint_basis(problem, theta)
-    h, J = _linearize(problem, theta, columns)
+    Z = _constraint_basis(model, theta)
+    h, J = _linearize(model, theta, columns)
     white, smooth = _white_and_smooth(h, groups)
     Jz = J @ Z
     info = np.einsum("nmi,nmj->ij", Jz, Jz)
@@ -530,7 +647,7 @@ def _covariance(problem: _Problem, theta: Array, poses: Array, groups: Array,
     out: dict[str, Array] = {}
     start = 0
     for param in cls.params:
-        if param.name in problem.known:
+        if param.name in model.known:
             continue
         out[param.name] = total[start : start + param.size, start : start + param.size]
         start += param.size

@@ -1,0 +1,135 @@
+"""Which constraint type explains the frames of one mode best for its complexity.
+
+Criterion (no threshold depends on a file; all scales come from the frames themselves):
+
+1. ``noise``: the measurement noise of the tracked points, from their second differences
+   (``1.4826 MAD / sqrt(6)`` per axis, rms over axes and points) -- model free.
+2. For each candidate type, fit it (:func:`~.fit.fit_constraint`) and compute its *held-out*
+   residual: split the frames into ``FOLDS`` contiguous blocks, refit on the others (Gauss-Newton
+   from the full fit), and evaluate the block left out. A real contact keeps predicting frames
+   it has not seen; a surface that merely passes through a free-space path does not.
+3. ``score = robust scale of the held-out residual per row / noise``: about 1 when the
+   constraint holds and the noise is white, larger with model error or when it does not hold.
+4. A type *holds* when its score is at most ``HOLD_SCORE``. The choice is the holding type that
+   removes the most degrees of freedom (ties: the lower score); ``free`` when none holds.
+   ``free`` is reported with the score ``HOLD_SCORE`` (it "explains" anything at that cost).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.stats import chi
+
+from ..errors import FitError
+from ..geometry import check_poses
+from . import get_constraint
+from .base import Array
+from .fit import ConstraintFit, fit_constraint, held_out_residuals
+
+#: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
+HOLD_SCORE = 5.0
+FOLDS = 5
+#: Candidate types per pose kind: a single tracked point has no orientation.
+CANDIDATES = {
+    "position": ("free", "radius", "point"),
+    "pose": ("free", "radius", "point", "line_on_plane", "hinge"),
+}
+
+
+def select_constraint(
+    poses: ArrayLike,
+    *,
+    candidates: Sequence[str] | None = None,
+    pose_kind: Literal["position", "pose"],
+    keypoints: ArrayLike | None = None,
+    known: Mapping[str, ArrayLike] | None = None,
+    groups: ArrayLike | None = None,
+    random_state: int = 0,
+) -> tuple[ConstraintFit, dict[str, float]]:
+    """Fit every candidate type and return the chosen fit with a score per candidate.
+
+    Parameters
+    ----------
+    poses : (N, 4, 4) object in base frame [m]
+    candidates : type names to consider; default ``CANDIDATES[pose_kind]``
+    pose_kind : "position" (one keypoint: orientation unknown) or "pose" (SE(3))
+    keypoints : (K, 3) reference keypoints in the object frame [m]
+    known : parameter values to hold fixed, applied to the types that have them
+    groups : (N,) int, the demonstration each frame comes from
+    random_state : seed of the bootstrap
+
+    Returns
+    -------
+    fit : ConstraintFit of the chosen type
+    scores : {type: score}; see the module docstring (lower is better, ``free`` = HOLD_SCORE)
+    """
+    if pose_kind not in CANDIDATES:
+        msg = f"pose_kind: expected 'position' or 'pose', got {pose_kind!r}"
+        raise FitError(msg)
+    names = list(CANDIDATES[pose_kind] if candidates is None else candidates)
+    for name in names:
+        _check_candidate(name, pose_kind)
+    poses = check_poses(poses)
+    kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
+    noise = measurement_noise(poses, kp)
+    _check_known_used(names, known)
+    scores = {name: _score(name, poses, kp, _known_for(name, known, pose_kind), noise)
+              for name in names}  # fmt: skip
+    holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
+    if holding:
+        chosen = max(holding, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
+    else:
+        chosen = "free" if "free" in names else min(scores, key=scores.__getitem__)
+    fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
+                         groups=groups, random_state=random_state)  # fmt: skip
+    return fit, scores
+
+
+def _score(name: str, poses: Array, keypoints: Array | None, known: dict, noise: float) -> float:
+    """Held-out residual per row in noise scales (``HOLD_SCORE`` for ``free``)."""
+    cls = get_constraint(name)
+    if cls.n_rows == 0:
+        return HOLD_SCORE
+    screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
+                            uncertainty=False)  # fmt: skip
+    held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
+    scale = np.median(held_out) / chi.median(cls.n_rows) / np.sqrt(cls.n_rows)
+    return float(scale / noise)
+
+
+def measurement_noise(poses: Array, keypoints: Array | None) -> float:
+    """Noise [m] of the tracked points (keypoints, or the origin) from second differences."""
+    points = np.zeros((1, 3)) if keypoints is None else keypoints
+    tracks = np.einsum("nij,kj->nki", poses[:, :3, :3], points) + poses[:, None, :3, 3]
+    second = tracks[2:] - 2.0 * tracks[1:-1] + tracks[:-2]
+    mad = np.median(np.abs(second - np.median(second, axis=0)), axis=0)
+    return max(float(np.sqrt(np.mean((1.4826 * mad) ** 2 / 6.0))), 1e-7)
+
+
+def _check_candidate(name: str, pose_kind: str) -> None:
+    cls = get_constraint(name)
+    if pose_kind == "position" and cls.n_rows and cls.uses_orientation and cls.type != "point":
+        msg = f"candidates: {name!r} needs orientations, but pose_kind is 'position'"
+        raise FitError(msg)
+
+
+def _check_known_used(names: list[str], known: Mapping[str, ArrayLike] | None) -> None:
+    params = {p.name for name in names for p in get_constraint(name).params}
+    unused = sorted(set(known or {}) - params)
+    if unused:
+        msg = f"known: no candidate type has parameter(s) {', '.join(unused)}"
+        raise FitError(msg)
+
+
+def _known_for(name: str, known: Mapping[str, ArrayLike] | None, pose_kind: str) -> dict:
+    """The ``known`` entries this type has; a position-only ``point`` is the tracked point."""
+    cls = get_constraint(name)
+    names = {p.name for p in cls.params}
+    out = {k: v for k, v in (known or {}).items() if k in names}
+    if pose_kind == "position" and cls.type == "point":
+        out.setdefault("point", np.zeros(3))
+    return out
