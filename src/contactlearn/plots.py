@@ -131,3 +131,137 @@ def _shade_modes(replay: Replay, axes: tuple, colours: dict[str, str]) -> None:
     seen = [name for name in colours if name in set(replay.mode.tolist())]
     handles = [Patch(color=colours[name], alpha=0.3, label=f"mode: {name}") for name in seen]
     axes[0].figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize="small")
+
+
+# --- constraint fits (contactlearn fit --plot) ------------------------------------------------
+
+
+def plot_constraint_fit(ax_or_path: Any, poses: Any, fit: Any, *, title: str | None = None) -> None:
+    """Draw one mode's frames in 3-D with its fitted geometry.
+
+    The object origin's path (inliers dark, rejected frames grey); ``radius``: the centre and the
+    patch of the sphere the frames cover; ``point``: the centre and the point's path;
+    ``line_on_plane``: a patch of the plane and the paths of the edge points p0, p1; ``hinge``:
+    the axis c0-c1 and the paths of p0, p1. Axes are equal [m], base frame.
+
+    Parameters
+    ----------
+    ax_or_path : a matplotlib 3-D Axes to draw into, or an image path (PNG by suffix), written via
+        a temp file in the same folder and renamed
+    poses : (N, 4, 4) object in base frame [m], the frames the fit was made on
+    fit : contactlearn.constraints.fit.ConstraintFit
+    title : default: the type and its rms
+    """
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    poses = np.asarray(poses, dtype=np.float64)
+    if isinstance(ax_or_path, (str, os.PathLike)):
+        fig = Figure(figsize=(6.5, 5.5), layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig, ax = None, ax_or_path
+    origin = poses[:, :3, 3]
+    inliers = np.asarray(fit.inliers, dtype=bool) if len(fit.inliers) == len(poses) else None
+    if inliers is None:
+        ax.plot(*origin.T, ".", ms=2, color="k", label="frames")
+    else:
+        ax.plot(*origin[inliers].T, ".", ms=2, color="k", label="frames")
+        if (~inliers).any():
+            ax.plot(*origin[~inliers].T, "x", ms=3, color="0.6", label="rejected")
+    drawn = _draw_geometry(ax, poses, fit)
+    _equal_axes(ax, np.vstack([origin, drawn]))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize="small")
+    rms = "" if fit.type == "free" else f", rms {fit.rms * 1e3:.2f} mm"
+    ax.set_title(title or f"{fit.type}{rms}")
+    if fig is not None:
+        _save_figure(fig, Path(ax_or_path))
+
+
+def _draw_geometry(ax: Any, poses: Any, fit: Any) -> Any:
+    """Draw the fitted geometry; return the points (M, 3) the axes must show."""
+    import numpy as np
+
+    params = fit.params
+    if fit.type == "radius":
+        center, radius = params["center"], float(params["radius"])
+        directions = poses[:, :3, 3] - center
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        mean = directions.mean(axis=0)
+        mean /= np.linalg.norm(mean)
+        spread = np.arccos(np.clip(directions @ mean, -1, 1)).max() * 1.3 + 0.02
+        u, v = _orthonormal(mean)
+        polar, azimuth = np.meshgrid(np.linspace(0, spread, 8), np.linspace(0, 2 * np.pi, 25))
+        patch = (np.cos(polar)[..., None] * mean + np.sin(polar)[..., None]
+                 * (np.cos(azimuth)[..., None] * u + np.sin(azimuth)[..., None] * v))  # fmt: skip
+        surface = center + radius * patch
+        ax.plot_wireframe(*np.moveaxis(surface, -1, 0), color="C0", lw=0.4, alpha=0.6)
+        ax.plot(*center[:, None], "o", color="C3", label=f"centre, r = {radius:.3f} m")
+        return center[None]
+    elif fit.type == "point":
+        track = np.einsum("nij,j->ni", poses[:, :3, :3], params["point"]) + poses[:, :3, 3]
+        ax.plot(*track.T, "-", color="C1", lw=0.8, label="point (object)")
+        ax.plot(*params["center"][:, None], "o", color="C3", label="centre (base)")
+        return track
+    elif fit.type == "line_on_plane":
+        tracks = [np.einsum("nij,j->ni", poses[:, :3, :3], params[k]) + poses[:, :3, 3]
+                  for k in ("p0", "p1")]  # fmt: skip
+        points = np.vstack(tracks)
+        normal, offset = params["normal"], float(params["offset"])
+        u, v = _orthonormal(normal)
+        mean = points.mean(axis=0)
+        mean = mean - (normal @ mean - offset) * normal
+        half = 0.5 * np.ptp(points @ np.column_stack([u, v]), axis=0).max() + 0.01
+        a, b = np.meshgrid(np.linspace(-half, half, 2), np.linspace(-half, half, 2))
+        plane = mean + a[..., None] * u + b[..., None] * v
+        ax.plot_surface(*np.moveaxis(plane, -1, 0), color="C0", alpha=0.25)
+        for k, track in enumerate(tracks):
+            ax.plot(*track.T, "-", color=f"C{k + 1}", lw=0.8, label=f"edge point p{k}")
+        return points
+    elif fit.type == "hinge":
+        tracks = []
+        for k in (0, 1):
+            tracks.append(np.einsum("nij,j->ni", poses[:, :3, :3], params[f"p{k}"]) + poses[:, :3, 3])
+            ax.plot(*tracks[-1].T, "-", color=f"C{k + 1}", lw=0.8, label=f"hinge point p{k}")
+        c0, c1 = params["c0"], params["c1"]
+        axis = np.vstack([c0 - 0.5 * (c1 - c0), c1 + 0.5 * (c1 - c0)])
+        ax.plot(*axis.T, "-", color="C3", lw=2, label="hinge axis c0-c1")
+        return np.vstack([axis, *tracks])
+    return np.zeros((0, 3))
+
+
+def _orthonormal(n: Any) -> tuple[Any, Any]:
+    """Two unit vectors completing ``n`` to an orthonormal basis."""
+    import numpy as np
+
+    helper = np.eye(3)[np.argmin(np.abs(n))]
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _equal_axes(ax: Any, points: Any) -> None:
+    import numpy as np
+
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
+    half = max(np.ptp(points, axis=0).max() / 2, 0.01)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+
+
+def _save_figure(fig: Any, path: Path) -> None:
+    """Write via a temp file in the same folder, then rename."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

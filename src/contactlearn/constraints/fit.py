@@ -104,17 +104,36 @@ class ConstraintFit:
         return np.linalg.norm(cls.residuals(self.params, check_poses(poses)), axis=1)
 
     def mahalanobis2(self, name: str, value: ArrayLike) -> float:
-        """Squared Mahalanobis distance of ``value`` from the fitted ``name`` (inf if singular)."""
-        diff = np.atleast_1d(np.asarray(value, dtype=np.float64) - self.params[name])
-        try:
-            return float(diff @ np.linalg.solve(np.atleast_2d(self.covariance[name]), diff))
-        except np.linalg.LinAlgError:
+        """Squared Mahalanobis distance of ``value`` from the fitted ``name``.
+
+        Uses the pseudo-inverse on the covariance's range: a unit normal has no variance along
+        itself, a gauge-fixed point none along its axis; a step outside the range is infinite.
+        """
+        diff = np.atleast_1d(np.asarray(value, dtype=np.float64) - self.params[name]).ravel()
+        cov = np.atleast_2d(self.covariance[name])
+        if not np.all(np.isfinite(cov)):
+            return 0.0
+        vals, vecs = np.linalg.eigh(cov)
+        keep = vals > 1e-12 * max(vals.max(), 1e-300)
+        coords = vecs.T @ diff
+        if np.any(np.abs(coords[~keep]) > 1e-9 + 1e-6 * np.linalg.norm(diff)) and name not in (
+            self._unit_params()
+        ):
             return float("inf")
+        return float(np.sum(coords[keep] ** 2 / vals[keep]))
 
     def in_region(self, name: str, value: ArrayLike) -> bool:
-        """Whether ``value`` lies in the 95 % region of the fitted parameter ``name``."""
-        size = np.atleast_1d(self.params[name]).size
-        return self.mahalanobis2(name, value) <= chi2.ppf(CONFIDENCE, size)
+        """Whether ``value`` lies in the 95 % region of the fitted parameter ``name``.
+
+        The region is the ellipsoid ``d^T C^+ d <= chi2_k(0.95)``, k = the rank of C (3 for a
+        centre, 2 for a unit normal, whose step off the unit sphere is ignored).
+        """
+        cov = np.atleast_2d(self.covariance[name])
+        rank = int(np.sum(np.linalg.eigvalsh(cov) > 1e-12 * max(np.abs(cov).max(), 1e-300)))
+        return self.mahalanobis2(name, value) <= chi2.ppf(CONFIDENCE, max(rank, 1))
+
+    def _unit_params(self) -> set[str]:
+        return {p.name for p in get_constraint(self.type).params if p.unit_norm}
 
     def half_widths(self) -> dict[str, float]:
         """Largest 95 % half-width per fitted parameter (semi-axis of its region) [m]."""
@@ -400,20 +419,21 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
 
 def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str, ArrayLike] | None
                        = None, *, folds: int = 5) -> Array:  # fmt: skip
-    """Per-frame residual norms [m] of the inlier frames, each predicted by a refit without it.
+    """Per-frame residual norms (N,) [m] of all frames, each predicted by a refit without it.
 
-    The inliers are cut into ``folds`` contiguous blocks; for each block the parameters are
-    refitted on the other blocks (Gauss-Newton from ``fit``, same known parameters and gauge) and
-    the block's residuals are evaluated. Used by the type selection.
+    The frames are cut into ``folds`` contiguous blocks; for each block the parameters are
+    refitted on the other blocks' inliers (Gauss-Newton from ``fit``, same known parameters and
+    gauge) and the block's residuals are evaluated -- outliers included, so a type that fits
+    only a minority of the frames predicts the rest badly. Used by the type selection.
     """
     cls = get_constraint(fit.type)
     model = _model(cls, tuple(sorted(_check_known(cls, known))))
-    columns = pose_columns(check_poses(poses)[fit.inliers])
+    columns = pose_columns(check_poses(poses))
     theta = cls.flatten(fit.params)
     edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)
     out = []
     for start, stop in zip(edges[:-1], edges[1:], strict=True):
-        weights = np.ones(columns.shape[1])
+        weights = fit.inliers.astype(float)
         weights[start:stop] = 0.0
         refit = _gauss_newton(model, theta, columns, weights, steps=5)
         out.append(_norms(cls, refit, columns[:, start:stop]))
@@ -606,13 +626,15 @@ def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Gen
 def _white_and_smooth(h: Array, groups: Array) -> tuple[float, float]:
     """Split residual variance into white noise and a part smooth in time, [m^2] each.
 
-    White: robust variance of the first differences / 2 within each demo; smooth: the rest.
+    White: robust variance of the first differences / 2 within each demo. Smooth: the rest,
+    counted only beyond four standard errors of the white estimate (else it is sampling noise).
     """
     diffs = [np.diff(h[groups == g], axis=0) for g in np.unique(groups)]
     diffs = np.concatenate([d for d in diffs if len(d)]).ravel()
     white = (1.4826 * np.median(np.abs(diffs - np.median(diffs)))) ** 2 / 2.0
     total = float(np.mean(h**2))
-    return white, max(total - white, 0.0)
+    margin = 4.0 * np.sqrt(2.0 / h.size)
+    return white, max(total - white * (1.0 + margin), 0.0)
 
 
 def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,

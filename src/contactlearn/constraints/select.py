@@ -31,7 +31,7 @@ from .base import Array
 from .fit import ConstraintFit, fit_constraint, held_out_residuals
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
-HOLD_SCORE = 5.0
+HOLD_SCORE = 4.0
 FOLDS = 5
 #: Candidate types per pose kind: a single tracked point has no orientation.
 CANDIDATES = {

@@ -1,0 +1,97 @@
+"""Constraint types: Jacobians against finite differences, gauges, canonical forms, guesses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
+from contactlearn.constraints.types import AXIS_POINT_SPACING
+from contactlearn.errors import FitError
+from contactlearn.geometry import apply_spatial_twist, pose_from_rotation_translation, pose_to_vector
+from contactlearn.geometry import vector_to_pose
+
+CONSTRAINED = [name for name, cls in CONSTRAINT_TYPES.items() if cls.n_rows]
+
+
+def _random_params(cls, rng):
+    params = {}
+    for p in cls.params:
+        value = rng.normal(scale=0.2, size=p.size)
+        if p.unit_norm:
+            value /= np.linalg.norm(value)
+        params[p.name] = value.reshape(()) if p.size == 1 else value
+    return params
+
+
+def _random_pose(rng):
+    R = Rotation.from_rotvec(rng.normal(scale=0.6, size=3)).as_matrix()
+    return pose_from_rotation_translation(R, rng.normal(scale=0.3, size=3))
+
+
+@pytest.mark.parametrize("name", CONSTRAINED)
+def test_twist_jacobian_matches_finite_differences(name):
+    cls = get_constraint(name)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        params, T = _random_params(cls, rng), _random_pose(rng)
+        J = cls.jacobian(params, T, kind="twist")
+        eps = 1e-6
+        fd = np.column_stack([
+            (cls.residuals(params, apply_spatial_twist(T, eps * e)[None])[0]
+             - cls.residuals(params, apply_spatial_twist(T, -eps * e)[None])[0]) / (2 * eps)
+            for e in np.eye(6)
+        ])  # fmt: skip
+        np.testing.assert_allclose(J, fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", CONSTRAINED)
+def test_euler_jacobian_matches_finite_differences(name):
+    cls = get_constraint(name)
+    rng = np.random.default_rng(2)
+    params, T = _random_params(cls, rng), _random_pose(rng)
+    x = pose_to_vector(T)
+    eps = 1e-6
+    fd = np.column_stack([
+        (cls.residuals(params, vector_to_pose(x + eps * e)[None])[0]
+         - cls.residuals(params, vector_to_pose(x - eps * e)[None])[0]) / (2 * eps)
+        for e in np.eye(6)
+    ])  # fmt: skip
+    np.testing.assert_allclose(cls.jacobian(params, T, kind="euler"), fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("cls", [LineOnPlane, Hinge])
+def test_initial_guess_satisfies_the_gauge(cls):
+    rng = np.random.default_rng(3)
+    poses = np.stack([_random_pose(rng) for _ in range(30)])
+    guess = cls.initial_guess(poses, rng.normal(scale=0.05, size=(4, 3)))
+    p0, p1 = guess["p0"], guess["p1"]
+    assert np.linalg.norm(p1 - p0) == pytest.approx(AXIS_POINT_SPACING)
+    assert np.linalg.norm(p0) == pytest.approx(np.linalg.norm(p1))
+
+
+def test_line_on_plane_canonical_normal_points_up():
+    params = {"normal": np.array([0.0, 0.1, -1.0]) / np.sqrt(1.01), "offset": np.asarray(-0.02),
+              "p0": np.zeros(3), "p1": np.array([0.1, 0, 0])}  # fmt: skip
+    out = LineOnPlane.canonical(params)
+    assert out["normal"][2] > 0 and float(out["offset"]) == pytest.approx(0.02)
+    rng = np.random.default_rng(4)
+    poses = np.stack([_random_pose(rng) for _ in range(5)])
+    np.testing.assert_allclose(np.abs(LineOnPlane.residuals(out, poses)),
+                               np.abs(LineOnPlane.residuals(params, poses)))  # fmt: skip
+
+
+def test_radius_guess_is_exact_on_a_noise_free_sphere():
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=(50, 3))
+    points = np.array([0.1, -0.2, 0.3]) + 0.25 * d / np.linalg.norm(d, axis=1, keepdims=True)
+    poses = pose_from_rotation_translation(np.broadcast_to(np.eye(3), (50, 3, 3)), points)
+    guess = Radius.initial_guess(poses)
+    np.testing.assert_allclose(guess["center"], [0.1, -0.2, 0.3], atol=1e-9)
+    assert float(guess["radius"]) == pytest.approx(0.25)
+
+
+def test_unknown_type_lists_the_known_ones():
+    with pytest.raises(FitError, match="unknown constraint type 'sphere': expected one of free"):
+        get_constraint("sphere")

@@ -1,0 +1,79 @@
+"""Type selection on synthetic modes whose true type is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_fit import pivot_poses, rake_modes, sphere_poses, wander_poses, wander_positions
+
+from contactlearn.constraints.select import HOLD_SCORE, measurement_noise, select_constraint
+from contactlearn.errors import FitError
+from contactlearn.geometry import poses_from_positions
+
+
+def test_sphere_patch_selects_radius():
+    fit, scores = select_constraint(sphere_poses(), pose_kind="position")
+    assert fit.type == "radius"
+    assert set(scores) == {"free", "radius", "point"} and scores["free"] == HOLD_SCORE
+    assert scores["radius"] < 2.0 < HOLD_SCORE < scores["point"]
+
+
+def test_free_wander_selects_free():
+    rng = np.random.default_rng(0)
+    noisy = wander_positions() + rng.normal(scale=0.001, size=(200, 3))
+    fit, scores = select_constraint(poses_from_positions(noisy), pose_kind="position")
+    assert fit.type == "free" and scores["radius"] > HOLD_SCORE
+
+
+def test_resting_point_selects_point():
+    rng = np.random.default_rng(1)
+    resting = np.array([-0.2, -0.5, 0.1]) + rng.normal(scale=0.001, size=(100, 3))
+    fit, _ = select_constraint(poses_from_positions(resting), pose_kind="position")
+    assert fit.type == "point"
+    np.testing.assert_allclose(fit.params["point"], 0.0)
+
+
+def test_rake_modes_select_line_then_hinge():
+    modes, reference, _ = rake_modes()
+    line, scores = select_constraint(modes[1], pose_kind="pose", keypoints=reference)
+    assert line.type == "line_on_plane" and scores["hinge"] > HOLD_SCORE
+    hinge, _ = select_constraint(modes[2], pose_kind="pose", keypoints=reference)
+    assert hinge.type == "hinge"
+
+
+def test_free_se3_wander_selects_free():
+    fit, _ = select_constraint(wander_poses(), pose_kind="pose", keypoints=np.eye(3) * 0.05)
+    assert fit.type == "free"
+
+
+def test_fixed_point_selects_point():
+    poses, _, _ = pivot_poses()
+    fit, _ = select_constraint(poses, pose_kind="pose", keypoints=np.eye(3) * 0.05)
+    assert fit.type == "point"
+
+
+def test_known_parameter_reaches_the_chosen_fit():
+    fit, _ = select_constraint(sphere_poses(sweep=0.1), pose_kind="position", known={"radius": 0.29})
+    assert fit.type == "radius" and float(fit.params["radius"]) == 0.29
+
+
+def test_noise_estimate_is_model_free():
+    rng = np.random.default_rng(2)
+    clean = wander_positions(n=400)
+    noisy = clean + rng.normal(scale=0.001, size=clean.shape)
+    assert measurement_noise(poses_from_positions(noisy), None) == pytest.approx(0.001, rel=0.15)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"candidates": ["hinge"]}, "'hinge' needs orientations, but pose_kind is 'position'"),
+        ({"candidates": ["sphere"]}, "unknown constraint type 'sphere'"),
+        ({"known": {"length": 1.0}}, "no candidate type has parameter"),
+        ({"pose_kind": "twist"}, "pose_kind: expected 'position' or 'pose'"),
+    ],
+)
+def test_bad_selection_input(kwargs, message):
+    args = {"pose_kind": "position", **kwargs}
+    with pytest.raises(FitError, match=message):
+        select_constraint(sphere_poses(), **args)
