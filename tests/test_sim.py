@@ -183,6 +183,14 @@ def test_hooking_or_shortening_needs_slack():
     assert not env.hooked and env.slip == 0.0
 
 
+def test_cable_reset_beyond_the_cable_length_is_refused():
+    env = make_env("cable")
+    T = env.T_tcp_home.copy()
+    T[:3, 3] += [0.0, -0.5, 0.0]
+    with pytest.raises(ContactLearnError, match="cannot start at this pose"):
+        env.reset(T_tcp_in_base=T)
+
+
 def test_slipping_cable_lengthens_the_true_radius():
     env = make_env("cable", **QUIET)
     env.slip_cable(0.03)

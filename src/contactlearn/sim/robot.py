@@ -17,6 +17,7 @@ the object origin in base axes, the input of ``ContactMonitor.update``.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +100,7 @@ class HandGains:
     rot_damping: float = 0.15
 
 
-class SimEnv:
+class SimEnv(ABC):
     """A scene with the robot holding its object; subclasses add the task's ground truth.
 
     Parameters
@@ -145,9 +146,9 @@ class SimEnv:
     # --- public API --------------------------------------------------------------------------
 
     @property
+    @abstractmethod
     def T_tcp_home(self) -> np.ndarray:
         """(4, 4) TCP in base of the scene's start pose (object in free space)."""
-        raise NotImplementedError
 
     @property
     def t(self) -> float:
@@ -165,6 +166,7 @@ class SimEnv:
         self._set_target(T)
         self.external_wrench = np.zeros(6)
         self._rng = np.random.default_rng(self.seed)
+        self.mujoco.mj_forward(self.model, self.data)
         self._reset_task()
         self.mujoco.mj_forward(self.model, self.data)
         return self.observe()
@@ -209,9 +211,9 @@ class SimEnv:
             truth=self._truth(),
         )
 
+    @abstractmethod
     def true_constraints(self) -> list[dict]:
         """True constraint per mode (see :mod:`.ground_truth`), in mode-index order."""
-        raise NotImplementedError
 
     def tcp_pose_for_object(self, T_object_in_base: ArrayLike) -> np.ndarray:
         """(4, 4) TCP pose in base that puts the object at ``T_object_in_base`` ((4, 4))."""
@@ -226,11 +228,12 @@ class SimEnv:
         self.mujoco.mj_forward(self.model, self.data)
         return self.observe()
 
-    def _reset_task(self) -> None:
-        """Hook for task state (hooked cable, ...) at reset."""
+    def _reset_task(self) -> None:  # noqa: B027 (optional hook, empty by default)
+        """Hook for task state (hooked cable, ...) at reset, after positions are computed."""
 
+    @abstractmethod
     def _truth(self) -> CableTruth | RakeTruth:
-        raise NotImplementedError
+        """The active constraint now."""
 
     def _set_target(self, T: np.ndarray) -> None:
         self.data.mocap_pos[0] = T[:3, 3]
@@ -320,8 +323,13 @@ class CableEnv(SimEnv):
         Hooking needs slack: the plug within ``radius1`` of pivot 1 (a taut cable lying over
         the hook also counts), else :class:`ContactLearnError`.
         """
-        self._check_route_fits(1 if hooked else 0, self.cable_limit, "hook onto pivot 1")
-        self._hooked = bool(hooked)
+        action = "hook onto pivot 1" if hooked else "take the cable off pivot 1"
+        self._check_route_fits(1 if hooked else 0, self.cable_limit, action)
+        self._route(hooked=bool(hooked))
+
+    def _route(self, *, hooked: bool) -> None:
+        """Make the route over pivot 1 (or the one past it) the limited one."""
+        self._hooked = hooked
         cable0, cable1 = self._cables
         self.model.tendon_limited[cable0] = not self._hooked
         self.model.tendon_limited[cable1] = self._hooked
@@ -350,9 +358,9 @@ class CableEnv(SimEnv):
 
     def _reset_task(self) -> None:
         self._slip = 0.0
-        self._hooked = False
         self.model.tendon_range[self._cables, 1] = self.cable_limit
-        self.set_hooked(False)
+        self._check_route_fits(0, self.cable_limit, "start at this pose")
+        self._route(hooked=False)
 
     def _truth(self) -> CableTruth:
         lengths = self.data.ten_length[self._cables]
