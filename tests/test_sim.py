@@ -167,6 +167,8 @@ def test_cable_hooked_on_pivot1_holds_the_plug_on_the_small_sphere():
     obs = move_plug(env, p.pivot1 + (p.radius1 + 0.005) * direction)
     plug = obs.T_object_in_base[:3, 3]
     assert obs.truth.mode == "taut_pivot1"
+    straight, over_pivot1 = env.route_lengths
+    assert over_pivot1 == pytest.approx(env.cable_limit, abs=1e-3) and straight < over_pivot1
     assert np.linalg.norm(plug - p.pivot1) == pytest.approx(p.radius1, abs=1e-3)
     assert np.linalg.norm(plug - p.pivot0) < p.radius0 - 0.01  # pivot 0's sphere is slack
 
@@ -302,7 +304,12 @@ def test_cable_ground_truth_matches_the_geometry(cable_demo):
 def test_rake_ground_truth_matches_the_geometry(rake_demo):
     env, demo = rake_demo
     residuals = residual_by_mode(env, demo)
-    assert residuals["table"] < 1e-3  # the edge stays on the plane
+    plane = env.true_constraints()[1]
+    poses = demo.T_object_in_base[demo.labels == 1]
+    rows = get_constraint("line_on_plane").residuals(plane["params"], poses)
+    landed = demo.t[demo.labels == 1] > demo.t[demo.labels == 1][0] + 0.4  # one end lands first
+    assert np.max(np.abs(rows[landed])) < 1e-3  # then the edge stays on the plane
+    assert np.mean(landed) > 0.95
     hinge = env.true_constraints()[2]["params"]
     c0, c1 = hinge["c0"], hinge["c1"]
     axis = (c1 - c0) / np.linalg.norm(c1 - c0)

@@ -5,11 +5,12 @@ The hand (:class:`~.robot.HandGains`, 200 N/m) aims 4 cm past the taut cable and
 table and border, so the contacts, not the hand, decide where the object is: the repeatability
 comes from the constraints, as the paper assumes of a human. Strokes, in time order:
 
-- cable: free space near the start (3 s) -> pull taut (1.2 s) -> sweep a patch of the sphere
-  about pivot 0 (9 s, +-29 deg azimuth, 14-48 deg elevation) -> slide down along it until the
-  cable lies over pivot 1 (2 s) -> hook it there and sweep the sphere about pivot 1 (9 s,
-  +-34 deg azimuth, 0-34 deg elevation);
-- rake: free space above the table (2.5 s) -> set the head edge down (1.5 s) -> rake along the
+- cable: free space, wandering +-6 cm near the start (4 s) -> pull taut (1.2 s) -> sweep a
+  patch of the sphere about pivot 0 (9 s, +-29 deg azimuth, 14-48 deg elevation) -> slide down
+  along it until the cable lies over pivot 1 (2 s) -> hook it there and sweep the sphere about
+  pivot 1 (9 s, +-34 deg azimuth, 0-34 deg elevation);
+- rake: free space, coming down from 15 cm above the table, wandering +-6 cm and turning up to
+  14 deg (5 s) -> set the head edge down, the wandering dying out (1.5 s) -> rake along the
   table, sliding +-6 cm sideways, up to 4 cm before the border, turning +-14 deg and rolling
   +-9 deg about the edge (9 s) -> push the edge into the table-border corner (1.5 s) -> roll
   the rake +-20 deg about the pressed edge (7 s).
@@ -30,7 +31,7 @@ from scipy.spatial.transform import Rotation
 from ..demo import Demonstration
 from ..geometry import pose_from_rotation_translation, transform_points
 from .robot import CableEnv, HandGains, SimEnv, make_env
-from .scenes import TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
+from .scenes import RAKE_START_HEIGHT, TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
 
 #: Hand target beyond a taut cable [m], and into table and border [m].
 CABLE_PULL = 0.04
@@ -196,6 +197,11 @@ def _play(
     return np.array(poses), np.array(labels), np.array(times)
 
 
+def _wander(s: float, amplitude: tuple[float, float, float]) -> np.ndarray:
+    """(3,) free-space excursion at progress s: three incommensurate sines, 0 at both ends."""
+    return np.asarray(amplitude) * np.sin(np.pi * s * np.array([2.0, 3.0, 5.0]))
+
+
 def _smooth(s: float) -> float:
     """Minimum-jerk progress 0 -> 1."""
     return s**3 * (10 - 15 * s + 6 * s**2)
@@ -220,11 +226,11 @@ def cable_strokes(params: CableSceneParams) -> list[Stroke]:
 
     def wander(s):
         T = on_sphere(p0, r_start, 0.0, el0)
-        T[:3, 3] += 0.05 * np.array([np.sin(2 * np.pi * s), 0.5 * np.sin(4 * np.pi * s), 0.0])
+        T[:3, 3] += _wander(s, (0.06, 0.05, 0.04))
         return T
 
     return [
-        Stroke(3.0, wander),
+        Stroke(4.0, wander),
         Stroke(1.2, lambda s: on_sphere(p0, r_start + (r0 - r_start) * _smooth(s), 0.0, el0)),
         Stroke(
             9.0,
@@ -249,12 +255,15 @@ def rake_strokes(params: RakeSceneParams) -> list[Stroke]:
     y_start, y_near = -0.1, params.border_offset - 0.04
     y_border = params.border_offset - params.edge_radius + PRESS_DEPTH
 
-    def on_table(x, y, z, yaw=0.0, roll=0.0) -> np.ndarray:
-        R = Rotation.from_euler("ZX", [yaw, roll]).as_matrix()
+    def on_table(x, y, z, yaw=0.0, roll=0.0, tilt=0.0) -> np.ndarray:
+        """Pose in the table frame: turned by yaw about z, rolled about the edge, tilted."""
+        R = Rotation.from_euler("ZXY", [yaw, roll, tilt]).as_matrix()
         return T_table @ pose_from_rotation_translation(R, [x, y, z])
 
-    def wander(s):
-        return on_table(0.04 * np.sin(2 * np.pi * s), y_start, 0.08 - 0.02 * _smooth(s))
+    def free(s, scale, height):
+        """Free motion about a point ``height`` above the table, ``scale`` times the full one."""
+        x, y, z = scale * _wander(s, (0.06, 0.04, 0.03))
+        return on_table(x, y_start + y, height + z, *(scale * _wander(s, (0.25, 0.2, 0.15))))
 
     def rake_along(s):
         y = y_start + (y_near - y_start) * (0.5 - 0.5 * np.cos(3 * np.pi * s))
@@ -267,8 +276,8 @@ def rake_strokes(params: RakeSceneParams) -> list[Stroke]:
         )
 
     return [
-        Stroke(2.5, wander),
-        Stroke(1.5, lambda s: on_table(0.0, y_start, 0.06 + (rest - 0.06) * _smooth(s))),
+        Stroke(5.0, lambda s: free(s, 1.0, RAKE_START_HEIGHT - (RAKE_START_HEIGHT - 0.06) * _smooth(s))),
+        Stroke(1.5, lambda s: free(s, 1.0 - _smooth(s), 0.06 + (rest - 0.06) * _smooth(s))),
         Stroke(9.0, rake_along),
         Stroke(1.5, lambda s: on_table(0.0, y_near + (y_border - y_near) * _smooth(s), rest)),
         Stroke(7.0, lambda s: on_table(0.0, y_border, rest, roll=0.35 * np.sin(4 * np.pi * s))),

@@ -313,6 +313,15 @@ class CableEnv(SimEnv):
         return self._slip
 
     @property
+    def route_lengths(self) -> np.ndarray:
+        """(2,) [m] current length of the route past pivot 0 and of the route over pivot 1.
+
+        They are equal when plug, pivot 1 and pivot 0 are in line: the cable's straight run
+        then lies over the hook, where hooking it changes nothing.
+        """
+        return self.data.ten_length[self._cables].copy()
+
+    @property
     def cable_limit(self) -> float:
         """[m] current cable length (the tendons' maximum)."""
         return self.params.cable_length + self._slip
@@ -338,7 +347,8 @@ class CableEnv(SimEnv):
 
     def slip_cable(self, extra_length: float) -> None:
         """Lengthen the cable by ``extra_length`` [m]; a negative value shortens it back, as far
-        as the plug's position allows (else :class:`ContactLearnError`)."""
+        as the plug's position allows: pulling a taut cable in by more than 1 mm at once raises
+        :class:`ContactLearnError` (shorten it in small steps to reel the plug in)."""
         limit = self.cable_limit + float(extra_length)
         self._check_route_fits(1 if self._hooked else 0, limit, "shorten the cable")
         self._slip += float(extra_length)
@@ -363,8 +373,7 @@ class CableEnv(SimEnv):
         self._route(hooked=False)
 
     def _truth(self) -> CableTruth:
-        lengths = self.data.ten_length[self._cables]
-        return cable_truth(lengths, self.cable_limit, hooked=self._hooked)
+        return cable_truth(self.route_lengths, self.cable_limit, hooked=self._hooked)
 
 
 class RakeEnv(SimEnv):

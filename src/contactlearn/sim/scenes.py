@@ -316,10 +316,14 @@ class RakeSceneParams:
         return robot_xml("rake", world, rake, home, self.T_object_in_tcp, "")
 
 
+#: [m] height of the head edge above the table at the rake's start pose.
+RAKE_START_HEIGHT = 0.15
+
+
 def rake_home_tcp(params: RakeSceneParams) -> np.ndarray:
-    """(4, 4) TCP in base of the start pose: rake aligned with the table, 8 cm above it."""
+    """(4, 4) TCP in base of the start pose: rake aligned with the table, 15 cm above it."""
     T_table = params.T_table_in_base
-    start = pose_from_rotation_translation(np.eye(3), [0.0, -0.1, 0.08])
+    start = pose_from_rotation_translation(np.eye(3), [0.0, -0.1, RAKE_START_HEIGHT])
     return T_table @ start @ invert_pose(params.T_object_in_tcp)
 
 
