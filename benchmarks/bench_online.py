@@ -185,10 +185,10 @@ def _median_us(function, arguments, repeats: int = 3) -> float:
     return float(np.median(samples)) / 1e3
 
 
-def bench_update(model: TaskModel, stream: Stream) -> float:
+def bench_update(model: TaskModel, stream: Stream, jacobian: str = "twist") -> float:
     from contactlearn.monitor import ContactMonitor
 
-    monitor = ContactMonitor(model)
+    monitor = ContactMonitor(model, jacobian=jacobian)
     pairs = list(zip(stream.poses, stream.wrenches, strict=True))
     return _median_us(monitor.update, pairs)
 
@@ -229,6 +229,7 @@ def bench_online() -> dict[str, float]:
     return {
         "monitor_update_cable_us": bench_update(cable, cable_samples),
         "monitor_update_rake_us": bench_update(rake, rake_samples),
+        "monitor_update_rake_euler_jacobian_us": bench_update(rake, rake_samples, "euler"),
         "controller_step_cable_us": bench_controller(cable, cable_samples),
         "controller_step_rake_us": bench_controller(rake, rake_samples),
         "residuals_batch_rake_samples_per_s": bench_batch(rake, rake_samples),

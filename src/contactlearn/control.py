@@ -305,6 +305,7 @@ class ConstraintAwareController:
             self._buffer.set_arg(i, memoryview(array))
         self._buffer.set_res(0, memoryview(self._wrench_desired))
         self._zero_wrench = np.zeros(6)
+        self._time = 0.0
 
     def reset(self) -> None:
         """Forget the monitor's history, the follower's target and the command."""
@@ -315,6 +316,7 @@ class ConstraintAwareController:
             advance_timeout=self.follower.advance_timeout,
         )
         self.admittance.reset(None)
+        self._time = 0.0
 
     def step(self, T_tcp_in_base: ArrayLike, wrench_tcp: ArrayLike, dt: float) -> ControlOutput:
         """One control cycle; never raises on a bad sample.
@@ -332,7 +334,11 @@ class ConstraintAwareController:
             On a bad sample (see :class:`ContactMonitor`) the force terms are dropped for
             that cycle: the command springs toward the current target, within the limits.
         """
-        estimate = self.monitor.update_tcp(T_tcp_in_base, wrench_tcp, self.T_object_in_tcp)
+        dt_used = _usable_dt(dt)
+        self._time += dt_used
+        estimate = self.monitor.update_tcp(
+            T_tcp_in_base, wrench_tcp, self.T_object_in_tcp, t=self._time if dt_used else None
+        )
         admittance = self.admittance
         if admittance.pose is None:
             if not estimate.valid:
@@ -341,7 +347,7 @@ class ConstraintAwareController:
         command = admittance.pose
         T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64) if estimate.valid else command
         T_object = T_tcp @ self.T_object_in_tcp
-        target = self._tcp_target(estimate.mode_index, T_object, command, _usable_dt(dt))
+        target = self._tcp_target(estimate.mode_index, T_object, command, dt_used)
         if estimate.valid:
             wrench_d = self._desired_wrench(estimate.mode_index)
             wrench = wrench_tcp

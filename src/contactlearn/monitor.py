@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike, NDArray
 from .constraints import CONSTRAINT_TYPES
 from .errors import ModelFormatError
 from .geometry import invert_pose, wrench_adjoint
-from .model import TaskModel
+from .model import DEFAULT_MONITOR, TaskModel
 
 Array = NDArray[np.float64]
 JacobianKind = Literal["twist", "euler"]
@@ -198,7 +198,7 @@ class ContactMonitor:
         sample_period: float = 0.002,
     ) -> None:
         _check_model(model)
-        monitor_defaults = model.monitor
+        monitor_defaults = {**DEFAULT_MONITOR, **model.monitor}
         self.model = model
         self.force_threshold = _positive(
             "force_threshold",
