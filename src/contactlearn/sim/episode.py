@@ -108,7 +108,8 @@ class PerturbationPlan:
     """When and how to disturb an episode.
 
     ``kind`` (see :class:`Perturbation`) starts once the true mode has been ``mode`` for
-    ``delay`` [s] without a break, counted from the end of the previous perturbation, and lasts
+    ``delay`` [s] without a break, counted from the end of the previous perturbation, and the
+    object is at least ``travel`` [m] from where it was when that stretch began; it lasts
     ``duration`` [s]; ``size`` [m] as in :class:`Perturbation`.
     """
 
@@ -117,14 +118,18 @@ class PerturbationPlan:
     delay: float
     duration: float
     size: float = 0.0
+    travel: float = 0.0
 
 
 #: The paper's disturbances of the cable task: pushed 20 cm off the path while taut around
-#: pivot 0, unhooked from pivot 1 for a second, the cable slipping 1.5 cm through its clamp.
+#: pivot 0, unhooked from pivot 1 for a second while working around it, the cable slipping
+#: 1.5 cm through its clamp. The last two wait until the plug is 5 cm from where the cable
+#: hooked: there pivot 0, pivot 1 and the plug are in line, and the two taut modes load the
+#: plug alike (the paper's ambiguous case), so no monitor can tell them apart.
 CABLE_PERTURBATIONS = (
     PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
-    PerturbationPlan("unhook", mode=2, delay=1.5, duration=1.0),
-    PerturbationPlan("slip", mode=2, delay=1.5, duration=0.3, size=0.015),
+    PerturbationPlan("unhook", mode=2, delay=1.0, duration=1.0, travel=0.05),
+    PerturbationPlan("slip", mode=2, delay=1.0, duration=0.3, size=0.015, travel=0.05),
 )
 #: The rake task: pushed 20 cm sideways along the table, then lifted 5 cm off it.
 RAKE_PERTURBATIONS = (
@@ -205,6 +210,7 @@ class _Schedule:
         self.events: list[Perturbation] = []
         self._active: PerturbationPlan | None = None
         self._since: float | None = None  # when the awaited mode began
+        self._origin = np.zeros(3)  # where the object was then
         self._push = np.zeros(3)
 
     @property
@@ -223,11 +229,14 @@ class _Schedule:
 
     def _await(self, obs: Observation) -> None:
         plan = self.plans[0]
+        position = obs.T_object_in_base[:3, 3]
         if obs.truth.mode_index != plan.mode:
             self._since = None
             return
-        self._since = obs.t if self._since is None else self._since
-        if obs.t - self._since >= plan.delay:
+        if self._since is None:
+            self._since, self._origin = obs.t, position.copy()
+        moved = np.linalg.norm(position - self._origin) >= plan.travel
+        if obs.t - self._since >= plan.delay and moved:
             self.plans.pop(0)
             self._active, self._since = plan, None
             self.events.append(Perturbation(plan.kind, obs.t, plan.duration, plan.size))
@@ -476,7 +485,8 @@ class TaskSettings:
     """The paper's online settings of a task and the perturbations it is tested with.
 
     force_threshold [N] and window [samples]: the monitor's free-space rule; alpha and
-    alpha_next [N]: the desired force keeping the contact and approaching the next one.
+    alpha_next [N]: the desired force keeping the contact and approaching the next one;
+    hysteresis: the monitor's switching margin between constrained modes (a fraction of |F|).
     """
 
     force_threshold: float
@@ -484,10 +494,22 @@ class TaskSettings:
     alpha: float
     alpha_next: float
     perturbations: tuple[PerturbationPlan, ...]
+    hysteresis: float = 0.1
 
 
+#: Where these differ from the paper's (cable: 6 N, 8 samples, alpha 12 N, alpha_next 6 N;
+#: rake: 1.4 N, 6 samples, 4 N, 6 N), the simulation needs it:
+#:
+#: - cable window 50 samples (0.1 s): the simulated cable is near-rigid (0.5 mm at 600 N), so a
+#:   robot reaching it taut bounces off for up to 0.1 s; with 8 samples every bounce reads as
+#:   free space and sends the follower back to the free-space demonstration;
+#: - cable alpha_next 8 N: the approach term must beat the 6 N free-space threshold to make the
+#:   contact it approaches; alpha 20 N: in the taut mode the approach term toward pivot 1
+#:   (8 N) pulls against the cable, and the tension must stay well above 6 N;
+#: - cable hysteresis 0.03: where the cable hooks, the two taut modes load the plug almost alike,
+#:   and the monitor should follow the plug as soon as their residuals part.
 TASKS: dict[str, TaskSettings] = {
-    "cable": TaskSettings(6.0, 8, 20.0, 8.0, CABLE_PERTURBATIONS),
+    "cable": TaskSettings(6.0, 50, 20.0, 8.0, CABLE_PERTURBATIONS, hysteresis=0.03),
     "rake": TaskSettings(1.4, 6, 4.0, 6.0, RAKE_PERTURBATIONS),
 }
 #: The controller variants compared: with the desired force F_d, and plain admittance (F_d = 0).
@@ -630,10 +652,12 @@ def model_frame_in_object(
 def _controller(model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings: TaskSettings,
                 *, desired_force: bool) -> Any:
     from ..control import ConstraintAwareController
+    from ..monitor import ContactMonitor
 
     controller = ConstraintAwareController(
         model, T_model_in_tcp, alpha=settings.alpha, alpha_next=settings.alpha_next,
         desired_wrench=desired_force, advance_timeout=demonstrated_frame_interval(model),
+        monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
     )
     controller.follower = OnwardFollower(controller.follower, model)
     return controller
@@ -652,7 +676,8 @@ def demonstrated_frame_interval(model: TaskModel) -> float:
 
 
 class OnwardFollower:
-    """A trajectory follower that, at the end of a mode's demonstration, goes on into the next.
+    """A trajectory follower that goes on into the next mode's demonstration at the end of one,
+    and enters a demonstration at its earliest pose near the object.
 
     The wrapped follower holds the last demonstrated pose of the current mode. But the next
     contact was made by moving on: the cable tautens or hooks, the rake touches down, only
@@ -662,6 +687,11 @@ class OnwardFollower:
     this follows the next mode's demonstration from its start until the monitor reports a
     mode other than the one whose end was reached.
 
+    On a mode change the wrapped follower targets the demonstrated pose closest to the object;
+    where a demonstration passes the same place twice (the cable's second sweep ends where it
+    began) that can be its end. This takes the earliest pose within the follower's advance
+    distance of the closest one instead, so the demonstration is replayed, not skipped.
+
     Parameters
     ----------
     inner : contactlearn.control.TrajectoryFollower
@@ -670,16 +700,21 @@ class OnwardFollower:
 
     def __init__(self, inner: Any, model: TaskModel) -> None:
         self.inner = inner
-        self._lengths = [len(mode.trajectory_poses) for mode in model.modes]
+        self._positions = [mode.trajectory_poses[:, :3, 3] for mode in model.modes]
         self._ahead_of: int | None = None
+        self._mode: int | None = None
 
     def target(self, mode: int, position: NDArray[np.float64], dt: float) -> Any:
         """Object target pose (4, 4) in base; see ``TrajectoryFollower.target``."""
         if self._ahead_of == mode:
             return self.inner.target(mode + 1, position, dt)
         self._ahead_of = None
+        if mode != self._mode and 0 <= mode:
+            self.inner.target(mode, position, 0.0)  # enter the mode (closest pose) ...
+            self.inner.index = self._earliest_near(mode, position)  # ... earliest near it
+        self._mode = mode
         pose = self.inner.target(mode, position, dt)
-        if 0 <= mode < len(self._lengths) - 1 and self._at_end(mode):
+        if 0 <= mode < len(self._positions) - 1 and self._at_end(mode):
             self._ahead_of = mode
             self.inner.target(mode + 1, position, dt)
             self.inner.index = 0  # the demonstration went on from the next mode's start
@@ -688,10 +723,14 @@ class OnwardFollower:
     @property
     def finished(self) -> bool:
         """Whether the target is the last demonstrated pose of the last mode."""
-        return self._at_end(len(self._lengths) - 1)
+        return self._at_end(len(self._positions) - 1)
 
     def _at_end(self, mode: int) -> bool:
-        return self.inner.mode == mode and self.inner.index == self._lengths[mode] - 1
+        return self.inner.mode == mode and self.inner.index == len(self._positions[mode]) - 1
+
+    def _earliest_near(self, mode: int, position: NDArray[np.float64]) -> int:
+        distance = np.linalg.norm(self._positions[mode] - position, axis=1)
+        return int(np.argmax(distance <= distance.min() + self.inner.advance_distance))
 
 
 def metrics_document(run: DemoRun, *, wall_s: float | None = None) -> dict[str, Any]:
