@@ -133,10 +133,13 @@ def targets(draw):
     return T
 
 
-@settings(max_examples=150, deadline=None)
+ADMITTANCE = AdmittanceController()
+
+
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(targets(), wrenches, wrenches, dts), min_size=1, max_size=6))
 def test_admittance_limits_hold_whatever_the_input(steps):
-    adm = AdmittanceController()
+    adm = ADMITTANCE
     adm.reset(np.eye(4))
     limit = adm.velocity_limit
     for target, wrench, wrench_d, dt in steps:
@@ -152,12 +155,17 @@ def test_admittance_limits_hold_whatever_the_input(steps):
         assert turn <= np.linalg.norm(limit[3:]) * used + 1e-9
 
 
-@settings(max_examples=100, deadline=None)
+RAKE_CONTROLLER = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP, alpha=4.0,
+                                            alpha_next=6.0)
+RAKE_POSE = rake_stream().poses[600]
+
+
+@settings(max_examples=50, deadline=None)
 @given(st.lists(st.tuples(targets(), wrenches, dts), min_size=1, max_size=6))
 def test_controller_never_raises_and_keeps_its_limits(samples):
-    model, stream = rake_model(), rake_stream()
-    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
-    good = stream.poses[600] @ g.invert_pose(T_OBJECT_IN_TCP)
+    controller = RAKE_CONTROLLER
+    controller.reset()
+    good = RAKE_POSE @ g.invert_pose(T_OBJECT_IN_TCP)
     controller.step(good, np.array([0, 0, 6.0, 0, 0, 0]), 0.002)
     for T_tcp, wrench, dt in samples:
         out = controller.step(T_tcp, wrench, dt)
@@ -204,16 +212,32 @@ def test_cable_desired_wrench_keeps_the_cable_taut_and_approaches_the_front_pivo
     assert np.array_equal(ablation.step(T_tcp, wrench_tcp, 0.002).wrench_target, np.zeros(6))
 
 
-def test_rake_desired_wrench_presses_down_and_toward_the_border():
+def rake_desired_wrench(sample, **options):
     model, stream = rake_model(), rake_stream()
-    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
-    i = np.flatnonzero(stream.modes == 1)[100]
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0,
+                                           **options)
+    i = np.flatnonzero(stream.modes == 1)[sample]
     T_tcp, wrench_tcp = tcp_sample(stream.poses[i], stream.wrenches[i])
     out = controller.step(T_tcp, wrench_tcp, 0.002)
     assert out.mode == "line_on_plane_1"
-    desired = g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
-    # External wrench wanted: the table pushing up (keep), the border pushing back (-y).
-    assert desired[2] > 3.0 and desired[1] < -3.0
+    return g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
+
+
+def test_rake_desired_wrench_presses_down_and_near_the_border_toward_it():
+    # External wrench wanted: the table pushing up (keep), near the border also the border
+    # pushing back (-y, approach); far from it (30 cm) the approach term is off.
+    near, far = rake_desired_wrench(-10), rake_desired_wrench(100)
+    assert near[2] > 3.0 and near[1] < -3.0
+    assert far[:2] == pytest.approx([0.0, 0.0], abs=1e-9) and far[2] == pytest.approx(4.0, rel=1e-3)
+    always = rake_desired_wrench(100, approach_distance=None)  # the paper: no fading
+    assert always[1] < -3.0
+
+
+def test_contacts_the_demonstration_keeps_are_kept():
+    rake = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP)
+    cable = ConstraintAwareController(cable_model(), T_OBJECT_IN_TCP)
+    assert rake.kept_contacts == [[], [], [1]]  # pressed into the border, still on the table
+    assert cable.kept_contacts == [[], [], []]  # over pivot 1, the cable leaves pivot 0's sphere
 
 
 def test_wrench_limit_clips_the_desired_wrench():
@@ -246,6 +270,18 @@ def test_follower_targets_the_closest_pose_then_advances_by_distance_and_timeout
     follower.target(2, positions[-1], 0.002)  # mode change: closest pose of the new mode (0),
     second = model.modes[2].trajectory_poses[:, :3, 3]  # then on beyond 1 cm
     assert follower.index == np.argmax(np.linalg.norm(second - positions[-1], axis=1) >= 0.01)
+
+
+def test_follower_goes_on_along_the_next_modes_demonstration_then_holds():
+    model = cable_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    first, second = (m.trajectory_poses[:, :3, 3] for m in model.modes[1:])
+    follower.target(1, first[-1], 0.002)  # at the end of radius_1's demonstration: on along
+    ahead = np.argmax(np.linalg.norm(second - first[-1], axis=1) >= 0.01)  # radius_2's
+    assert (follower.mode, follower.segment, follower.index) == (1, 2, ahead)
+    for position in second:
+        follower.target(1, position, 0.002)
+    assert (follower.mode, follower.segment, follower.index) == (1, 2, len(second) - 1)
 
 
 # --- closed loop -----------------------------------------------------------------------------

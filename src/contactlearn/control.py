@@ -38,7 +38,7 @@ from scipy.linalg import expm
 
 from .geometry import invert_pose, wrench_adjoint
 from .model import Mode, TaskModel
-from .monitor import ContactMonitor, Estimate
+from .monitor import ContactMonitor, Estimate, MonitorBuffers
 
 Array = NDArray[np.float64]
 
@@ -178,7 +178,21 @@ class TrajectoryFollower:
 
     After a mode change the target is the mode's demonstrated pose closest to the object;
     it advances to the next one when the object is within ``advance_distance`` [m] of it, or
-    after ``advance_timeout`` [s]; the last pose is held.
+    after ``advance_timeout`` [s]. Past the mode's last pose it goes on along the next mode's
+    demonstration (one mode ahead at most, then the last pose is held): the demonstration is
+    the plan, and moving on is what ends an ambiguous contact (two cables pulling the same way
+    at the hook point can only be told apart once the plug swings around the new pivot). The
+    distance leaves out the error along ``along`` (the desired force's direction, where the
+    admittance trades position for force by design: ``x = x_d - K^-1 F_d`` in free space).
+
+    Attributes
+    ----------
+    mode : int
+        The mode the targets were chosen for (-1 before the first).
+    segment : int
+        Whose demonstration the target is on: ``mode`` or ``mode + 1``.
+    index : int
+        The target's index in that demonstration.
     """
 
     def __init__(
@@ -189,28 +203,45 @@ class TrajectoryFollower:
         self._poses = [m.trajectory_poses for m in modes]
         self.advance_distance = _positive_scalar("advance_distance", advance_distance)
         self.advance_timeout = _positive_scalar("advance_timeout", advance_timeout)
-        self.mode = -1
+        self.mode = self.segment = -1
         self.index = 0
         self._elapsed = 0.0
 
-    def target(self, mode: int, position: Array, dt: float) -> Array | None:
-        """Object target pose (4, 4) in base for ``mode`` given the object position (3,) [m];
-        None for a mode without a demonstrated trajectory."""
-        positions = self._positions[mode] if mode >= 0 else None
-        if positions is None or len(positions) == 0:
+    def target(
+        self, mode: int, position: Array, dt: float, along: Array | None = None
+    ) -> Array | None:
+        """Object target pose (4, 4) in base for ``mode`` given the object position (3,) [m]
+        and optionally a unit direction (3,) in base to leave out of the distance; None for a
+        mode without a demonstrated trajectory."""
+        if mode < 0 or len(self._positions[mode]) == 0:
             return None
         if mode != self.mode:
-            self.mode, self._elapsed = mode, 0.0
+            positions = self._positions[mode]
+            self.mode, self.segment, self._elapsed = mode, mode, 0.0
             self.index = int(np.argmin(np.sum((positions - position) ** 2, axis=1)))
         self._elapsed += dt
-        last = len(positions) - 1
-        while self.index < last and (
+        while self._has_next() and (
             self._elapsed > self.advance_timeout
-            or _distance(positions[self.index], position) < self.advance_distance
+            or _distance(self._positions[self.segment][self.index], position, along)
+            < self.advance_distance
         ):
+            self._step()
+        return self._poses[self.segment][self.index]
+
+    def _has_next(self) -> bool:
+        if self.index + 1 < len(self._positions[self.segment]):
+            return True
+        following = self.segment + 1
+        return following <= self.mode + 1 and following < len(self._positions) and (
+            len(self._positions[following]) > 0
+        )
+
+    def _step(self) -> None:
+        self._elapsed = 0.0
+        if self.index + 1 < len(self._positions[self.segment]):
             self.index += 1
-            self._elapsed = 0.0
-        return self._poses[mode][self.index]
+        else:
+            self.segment, self.index = self.segment + 1, 0
 
 
 class ControlOutput(NamedTuple):
@@ -255,6 +286,10 @@ class ConstraintAwareController:
         Default: ``ContactMonitor(model)``.
     advance_distance, advance_timeout : float
         Trajectory following, see :class:`TrajectoryFollower`.
+    approach_distance : float or None
+        The approach term acts in full while the next mode's constraint is within this
+        distance [m] (``max |h_next|``), fading to 0 at twice it, so that it does not fight the
+        trajectory far from the next contact. None: always in full, as in the paper.
     """
 
     def __init__(
@@ -270,6 +305,7 @@ class ConstraintAwareController:
         monitor: ContactMonitor | None = None,
         advance_distance: float = 0.01,
         advance_timeout: float = 1.0,
+        approach_distance: float | None = 0.03,
     ) -> None:
         self.monitor = ContactMonitor(model) if monitor is None else monitor
         if self.monitor.model is not model:
@@ -282,10 +318,14 @@ class ConstraintAwareController:
             raise ValueError(msg)
         self.T_object_in_tcp = T
         self._T_tcp_in_object = invert_pose(T)
-        self._object_to_tcp = wrench_adjoint(T)  # object origin/axes -> TCP origin/axes
         self.alpha = _non_negative_scalar("alpha", alpha)
         self.alpha_next = _non_negative_scalar("alpha_next", alpha_next)
         self.desired_wrench = bool(desired_wrench)
+        self.approach_distance = (
+            None
+            if approach_distance is None
+            else _positive_scalar("approach_distance", approach_distance)
+        )
         self.wrench_limit = _positive_vector("wrench_limit", wrench_limit)
         self.admittance = AdmittanceController() if admittance is None else admittance
         self.follower = TrajectoryFollower(
@@ -293,19 +333,22 @@ class ConstraintAwareController:
         )
         n = len(model.modes)
         directions = [_contact_direction(model.modes, i) for i in range(n)]
-        self._magnitudes = np.zeros(n)
-        self._magnitude_rows = _magnitude_rows(n, self.alpha, self.alpha_next)
-        self._wrench_desired = np.zeros(6)
-        monitor_input, monitor_output, slices = self.monitor.sample_buffers
+        self._magnitudes = np.zeros(2 * n)
+        self.kept_contacts = [_kept_contacts(model.modes, m) for m in range(n)]
+        self._magnitude_rows = _magnitude_rows(self.kept_contacts, self.alpha, self.alpha_next)
+        self._wrench_desired = np.zeros(9)  # F_d (6,), offset direction (3,)
+        buffers = self.monitor.sample_buffers
         function = _desired_wrench_function(
-            monitor_output.size, slices, directions, self._object_to_tcp, self.wrench_limit
+            buffers, directions, T, self.wrench_limit, self.approach_distance,
+            self.admittance.stiffness,
         )
         self._buffer, self._evaluate_wrench = function.buffer()
-        for i, array in enumerate((monitor_output, monitor_input, self._magnitudes)):
+        for i, array in enumerate((buffers.output, buffers.input, self._magnitudes)):
             self._buffer.set_arg(i, memoryview(array))
         self._buffer.set_res(0, memoryview(self._wrench_desired))
         self._zero_wrench = np.zeros(6)
         self._time = 0.0
+        self._last_target = np.eye(4)  # set from the first valid TCP pose
 
     def reset(self) -> None:
         """Forget the monitor's history, the follower's target and the command."""
@@ -344,38 +387,46 @@ class ConstraintAwareController:
             if not estimate.valid:
                 return ControlOutput(None, self._zero_wrench.copy(), estimate.mode, estimate)
             admittance.reset(T_tcp_in_base)
-        command = admittance.pose
-        T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64) if estimate.valid else command
+            self._last_target = admittance.pose
+        T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64) if estimate.valid else admittance.pose
         T_object = T_tcp @ self.T_object_in_tcp
-        target = self._tcp_target(estimate.mode_index, T_object, command, dt_used)
+        along = None
         if estimate.valid:
-            wrench_d = self._desired_wrench(estimate.mode_index)
+            wrench_d, along = self._desired_wrench(estimate.mode_index)
             wrench = wrench_tcp
         else:
             wrench_d = wrench = self._zero_wrench
+        target = self._tcp_target(estimate.mode_index, T_object, dt_used, along)
         pose = admittance.step(target, wrench, dt, wrench_d)
         return ControlOutput(pose, wrench_d, estimate.mode, estimate)
 
-    def _tcp_target(self, mode: int, T_object: Array, command: Array, dt: float) -> Array:
-        """TCP target (4, 4) in base: the follower's object target, or the command itself."""
-        object_target = self.follower.target(mode, T_object[:3, 3], dt)
-        if object_target is None:
-            return command
+    def _tcp_target(
+        self, mode: int, T_object: Array, dt: float, along: Array | None
+    ) -> Array:
+        """TCP target (4, 4) in base: the follower's object target (for a position-only model
+        with the orientation the TCP started with), or the last target."""
+        object_target = self.follower.target(mode, T_object[:3, 3], dt, along)
+        if object_target is None:  # no demonstration for this mode: hold the last target
+            return self._last_target
         target = object_target @ self._T_tcp_in_object
-        if self.model.pose_kind == "position":  # demonstrated orientation unknown: keep ours
-            target = target.copy()
-            target[:3, :3] = command[:3, :3]
-            target[:3, 3] = object_target[:3, 3] - command[:3, :3] @ self.T_object_in_tcp[:3, 3]
+        if self.model.pose_kind == "position":  # orientation not demonstrated: the initial one
+            R = self._last_target[:3, :3]
+            target[:3, :3] = R
+            target[:3, 3] = object_target[:3, 3] - R @ self.T_object_in_tcp[:3, 3]
+        self._last_target = target
         return target
 
-    def _desired_wrench(self, mode: int) -> Array:
+    def _desired_wrench(self, mode: int) -> tuple[Array, Array | None]:
         """F_d (6,) at the TCP, TCP axes [N, N m], within ``wrench_limit``, for the sample the
-        monitor evaluated last."""
+        monitor evaluated last; and the unit direction (3,) in base of the object's free-space
+        offset ``-K^-1 F_d`` (None without one), for the follower."""
         if not self.desired_wrench:
-            return self._zero_wrench.copy()
+            return self._zero_wrench.copy(), None
         self._magnitudes[:] = self._magnitude_rows[mode]
         self._evaluate_wrench()
-        return self._wrench_desired.copy()
+        out = self._wrench_desired
+        along = out[6:]
+        return out[:6].copy(), (along.copy() if along.any() else None)
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -444,50 +495,91 @@ def _clip(x: ca.SX, bound: float) -> ca.SX:
     return ca.fmin(ca.fmax(x, -bound), bound)
 
 
-def _magnitude_rows(n: int, alpha: float, alpha_next: float) -> list[Array]:
+def _magnitude_rows(kept: list[list[int]], alpha: float, alpha_next: float) -> list[Array]:
     """Per current mode m (index -1, the model's missing free space, as the last row): the
-    magnitude [N] of each mode's term: alpha for m, alpha_next for m + 1, 0 elsewhere."""
+    magnitudes [N] of the 2n terms [keep_0..keep_n-1, approach_0..approach_n-1]: alpha for
+    keeping m and the contacts it keeps, alpha_next for approaching m + 1, 0 elsewhere."""
+    n = len(kept)
     rows = []
     for mode in [*range(n), -1]:
-        row = np.zeros(n)
+        row = np.zeros(2 * n)
         if mode >= 0:
-            row[mode] = alpha
+            row[[mode, *kept[mode]]] = alpha
         if mode + 1 < n:
-            row[mode + 1] = alpha_next
+            row[n + mode + 1] = alpha_next
         rows.append(row)
     return rows
 
 
-def _desired_wrench_function(
-    output_size: int,
-    slices: tuple[slice, ...],
-    directions: list[Array | None],
-    object_to_tcp: Array,
-    wrench_limit: Array,
-) -> ca.Function:
-    """``(monitor output, monitor input (22,), magnitudes (M,)) -> F_d (6,)`` at the TCP.
+def _kept_contacts(modes: tuple[Mode, ...], index: int, tolerance: float = 0.01) -> list[int]:
+    """Earlier surface contacts whose constraint still holds (median ``max |h|`` below
+    ``tolerance`` [m]) along mode ``index``'s demonstration: contacts the demonstrator kept,
+    like the table while the rake is pressed into the border. Never a cable
+    (:data:`TENSION_TYPES`): one cable is taut around one pivot at a time."""
+    poses = modes[index].trajectory_poses
+    if modes[index].constraint.n_rows == 0 or len(poses) == 0:
+        return []
+    kept = []
+    for k in range(index):
+        cls = modes[k].constraint
+        if cls.n_rows == 0 or modes[k].constraint_type in TENSION_TYPES:
+            continue
+        gaps = np.abs(cls.residuals(modes[k].params, poses)).max(axis=1)
+        if np.median(gaps) < tolerance:
+            kept.append(k)
+    return kept
 
-    Each mode's term is ``J^T lam`` (normalized rows from the monitor) scaled to unit norm
-    and then to its magnitude; the sum, at the object origin in base axes, is rotated into
-    object axes and moved to the TCP by the constant wrench adjoint, then clipped.
+
+def _desired_wrench_function(
+    buffers: MonitorBuffers,
+    directions: list[Array | None],
+    T_object_in_tcp: Array,
+    wrench_limit: Array,
+    approach_distance: float | None,
+    stiffness: Array,
+) -> ca.Function:
+    """``(monitor output, monitor input (22,), magnitudes (2M,)) -> [F_d (6,), u (3,)]``.
+
+    Each mode's unit term is ``J^T lam`` (normalized rows from the monitor) scaled to unit
+    norm. It enters with its keep magnitude, and with its approach magnitude faded by the
+    mode's distance ``max |h|``: 1 within ``approach_distance``, 0 beyond twice that (no fade
+    for None). The sum, at the object origin in base axes, is rotated into object axes and
+    moved to the TCP by the constant wrench adjoint, then clipped. ``u`` is the unit direction
+    in base of the object's free-space offset ``-K^-1 F_d`` (its translation plus the lever
+    effect of its rotation; zeros when there is none).
     """
-    out = ca.SX.sym("monitor_out", output_size)
+    out = ca.SX.sym("monitor_out", buffers.output.size)
     x = ca.SX.sym("monitor_in", 22)
-    magnitudes = ca.SX.sym("magnitudes", len(directions))
+    n = len(directions)
+    magnitudes = ca.SX.sym("magnitudes", 2 * n)
+    gaps = out[buffers.gaps]
     total = ca.SX.zeros(6, 1)
-    for index, (rows, direction) in enumerate(zip(slices, directions, strict=True)):
+    for index, (rows, direction) in enumerate(
+        zip(buffers.jacobian_slices, directions, strict=True)
+    ):
         if direction is None:
             continue
         J = ca.reshape(out[rows], 6, len(direction))  # columns = normalized rows of J
         wrench = J @ ca.DM(direction)
         norm = ca.norm_2(wrench)
-        total += magnitudes[index] * ca.if_else(norm > 1e-9, wrench / norm, ca.SX.zeros(6, 1))
+        unit = ca.if_else(norm > 1e-9, wrench / norm, ca.SX.zeros(6, 1))
+        fade = 1.0
+        if approach_distance is not None:
+            fade = ca.fmin(ca.fmax(2.0 - gaps[index] / approach_distance, 0.0), 1.0)
+        total += (magnitudes[index] + fade * magnitudes[n + index]) * unit
     R = ca.reshape(x[:16], 4, 4).T[:3, :3]
     local = ca.vertcat(R.T @ total[:3], R.T @ total[3:])
-    wrench_tcp = ca.DM(object_to_tcp) @ local
+    wrench_tcp = ca.DM(wrench_adjoint(T_object_in_tcp)) @ local
     limit = ca.DM(wrench_limit)
     clipped = ca.fmin(ca.fmax(wrench_tcp, -limit), limit)
-    return ca.Function("desired_wrench", [out, x, magnitudes], [clipped])
+    K = ca.DM(stiffness)
+    lever = ca.DM(T_object_in_tcp[:3, 3])
+    offset_tcp = clipped[:3] / K[:3] + ca.cross(clipped[3:] / K[3:], lever)
+    offset = R @ ca.DM(T_object_in_tcp[:3, :3]).T @ offset_tcp  # TCP axes -> base
+    norm = ca.norm_2(offset)
+    direction = ca.if_else(norm > 1e-12, offset / norm, ca.SX.zeros(3, 1))
+    outputs = ca.vertcat(clipped, direction)
+    return ca.Function("desired_wrench", [out, x, magnitudes], [outputs])
 
 
 def _contact_direction(modes: tuple[Mode, ...], index: int) -> Array | None:
@@ -518,8 +610,11 @@ def _usable_dt(dt: float) -> float:
     return dt if math.isfinite(dt) and dt > 0.0 else 0.0
 
 
-def _distance(a: Array, b: Array) -> float:
+def _distance(a: Array, b: Array, along: Array | None = None) -> float:
+    """|a - b| [m], leaving out the component along the unit vector ``along``."""
     d = a - b
+    if along is not None:
+        d = d - float(d @ along) * along
     return math.sqrt(float(d @ d))
 
 

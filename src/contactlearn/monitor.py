@@ -105,6 +105,23 @@ class Estimate(NamedTuple):
     t: float
 
 
+class MonitorBuffers(NamedTuple):
+    """The monitor's evaluation buffers (see :attr:`ContactMonitor.sample_buffers`).
+
+    Attributes
+    ----------
+    input : (22,) the last sample: pose (4, 4) row-major, then wrench (6,)
+    output : the fused function's output
+    jacobian_slices : per mode, where its normalized Jacobian rows (n_rows x 6) sit in output
+    gaps : where ``max |h|`` [m] of each mode at the last pose sits in output
+    """
+
+    input: Array
+    output: Array
+    jacobian_slices: tuple[slice, ...]
+    gaps: slice
+
+
 @dataclass(frozen=True)
 class _Layout:
     """Where each quantity sits in the fused function's output vector."""
@@ -345,12 +362,12 @@ class ContactMonitor:
         return self._jacobian_views
 
     @property
-    def sample_buffers(self) -> tuple[Array, Array, tuple[slice, ...]]:
-        """The fused function's buffers: input (22,) = [pose (4, 4) row-major, wrench (6,)] of
-        the last sample, its output, and the output slices of each mode's normalized Jacobian
-        rows. For code that chains its own CasADi function after the monitor's (the
-        controller); read only."""
-        return self._input, self._output, self._layout.jacobian_slices
+    def sample_buffers(self) -> MonitorBuffers:
+        """The fused function's buffers and where things sit in them, for code that chains its
+        own CasADi function after the monitor's (the controller); read only."""
+        layout = self._layout
+        gaps = slice(layout.first_gap, layout.first_gap + layout.n_modes)
+        return MonitorBuffers(self._input, self._output, layout.jacobian_slices, gaps)
 
     def _advance_clock(self, t: float | None) -> tuple[float, str]:
         if t is None:
