@@ -1,9 +1,13 @@
 """contactlearn: contact-rich tasks from vision-only demonstrations.
 
-Public API: see ``DESIGN.md``; heavy parts (simulation, plotting) are imported lazily.
+The public names are imported lazily, so ``import contactlearn`` stays light (no CasADi,
+scikit-learn, MuJoCo or matplotlib until a stage that needs them is used).
 """
 
 from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 
@@ -15,6 +19,28 @@ from .errors import (
     ModelFormatError,
 )
 
+_LAZY = {
+    "Demonstration": "demo",
+    "load_demo": "demo",
+    "poses_from_keypoints": "keypoints",
+    "TaskModel": "model",
+    "Mode": "model",
+    "fit_task": "pipeline",
+    "learn_task": "pipeline",
+    "segment": "segmentation",
+    "ContactMonitor": "monitor",
+    "AdmittanceController": "control",
+    "ConstraintAwareController": "control",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    msg = f"module 'contactlearn' has no attribute {name!r}"
+    raise AttributeError(msg)
+
+
 __all__ = [
     "BagFormatError",
     "ContactLearnError",
@@ -22,4 +48,5 @@ __all__ = [
     "FitError",
     "ModelFormatError",
     "__version__",
+    *_LAZY,
 ]

@@ -1,0 +1,103 @@
+"""The CLI: exit codes, one-line errors naming file and field, nothing half-written."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from contactlearn.cli import main
+from contactlearn.synthetic import cable_demo
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.err
+
+
+def one_line_error(err):
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.fixture
+def cable_csv(tmp_path):
+    path = tmp_path / "cable.csv"
+    cable_demo(seed=0).demo.to_csv(path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        ("", "empty file"),
+        ("t,label,kp0_x,kp0_y\n0,0,1,2\n", "header column"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,nan\n1,0,1,2,3\n", "field 'kp0_z'"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n1,0,1,2,3\n0,0,1,2,3\n", "field 't'"),
+    ],
+)
+def test_fit_bad_demo_exits_1_and_writes_nothing(tmp_path, capsys, content, match):
+    demo = tmp_path / "bad.csv"
+    demo.write_text(content)
+    out = tmp_path / "model.json"
+    code, err = run(capsys, "fit", str(demo), "-o", str(out))
+    line = one_line_error(err)
+    assert code == 1 and "bad.csv" in line and match in line
+    assert not out.exists() and list(tmp_path.iterdir()) == [demo]
+
+
+def test_fit_unknown_constraint_type(tmp_path, capsys, cable_csv):
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"),
+                    "--constraints", "free,spring")
+    assert code == 1 and "unknown constraint type 'spring'" in one_line_error(err)
+
+
+@pytest.mark.parametrize("known", ["1radius=0.28", "x.radius=1", "1.radius=abc", "1.radius="])
+def test_fit_bad_known_syntax(tmp_path, capsys, cable_csv, known):
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--known", known)
+    assert code == 1 and "expected MODE.PARAM=VALUE" in one_line_error(err)
+
+
+def test_fit_bad_modes(tmp_path, capsys, cable_csv):
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--modes", "0")
+    assert code == 1 and "--modes: expected 'auto' or a positive integer" in one_line_error(err)
+
+
+def test_bad_usage_exits_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fit"])
+    assert exit_info.value.code == 2
+
+
+def test_module_entry_point_runs():
+    result = subprocess.run([sys.executable, "-m", "contactlearn", "--help"], capture_output=True,
+                            text=True, check=False)
+    assert result.returncode == 0 and "fit" in result.stdout and "replay" in result.stdout
+
+
+def test_fit_writes_a_model_with_the_true_pivots(tmp_path, capsys, cable_csv):
+    out = tmp_path / "model.json"
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(out), "--plot", str(tmp_path / "fig"))
+    assert code == 0, err
+    data = json.loads(out.read_text())
+    assert [m["constraint"]["type"] for m in data["modes"]] == ["free", "radius", "radius"]
+    truth = cable_demo(seed=0).truth
+    for mode, true in zip(data["modes"][1:], truth[1:], strict=True):
+        assert np.linalg.norm(np.subtract(mode["constraint"]["params"]["center"], true["center"])) < 0.01
+    assert len(list((tmp_path / "fig").glob("*.png"))) == 1 + 2
+
+
+def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
+    out = tmp_path / "labels.csv"
+    code, err = run(capsys, "segment", str(cable_csv), "-o", str(out), "--plot", str(tmp_path / "s.png"))
+    assert code == 0, err
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,label" and len(rows) == 1 + 450
+    labels = np.array([int(r.split(",")[1]) for r in rows[1:]])
+    truth = cable_demo(seed=0).demo.labels
+    assert np.mean(labels == truth) > 0.95
+    assert (tmp_path / "s.png").stat().st_size > 10_000

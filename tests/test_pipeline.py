@@ -1,0 +1,56 @@
+"""fit_task end to end on synthetic demonstrations with known geometry."""
+
+import numpy as np
+import pytest
+
+from contactlearn import FitError
+from contactlearn.pipeline import fit_task, learn_task
+from contactlearn.synthetic import cable_demo, rake_demo
+
+
+def test_cable_pivots_recovered_from_two_demos():
+    demos = [cable_demo(seed=s).demo for s in (0, 1)]
+    model = fit_task(demos, modes="auto", constraints="auto")
+    assert [m.constraint_type for m in model.modes] == ["free", "radius", "radius"]
+    assert model.pose_kind == "position"
+    truth = cable_demo(seed=0).truth
+    for mode, true in zip(model.modes[1:], truth[1:], strict=True):
+        assert np.linalg.norm(mode.params["center"] - true["center"]) < 0.01  # 1 cm
+        assert abs(float(mode.params["radius"]) - float(true["radius"])) < 0.01
+
+
+def test_rake_plane_and_hinge_recovered():
+    synthetic = rake_demo(seed=0)
+    model = fit_task([synthetic.demo], modes=3, constraints="auto")
+    assert [m.constraint_type for m in model.modes] == ["free", "line_on_plane", "hinge"]
+    normal = model.modes[1].params["normal"] * np.sign(model.modes[1].params["normal"][2])
+    angle = np.degrees(np.arccos(np.clip(normal @ synthetic.truth[1]["normal"], -1, 1)))
+    assert angle < 1.0
+
+
+def test_known_radius_is_kept():
+    demos = [cable_demo(seed=0).demo]
+    model = fit_task(demos, modes=3, constraints=["free", "radius", "radius"], known={1: {"radius": 0.3}})
+    assert float(model.modes[1].params["radius"]) == pytest.approx(0.3)
+    assert "radius" not in model.modes[1].fit["covariance"]
+
+
+def test_use_labels_segments_by_the_stored_labels():
+    synthetic = cable_demo(seed=2)
+    result = learn_task([synthetic.demo], use_labels=True, constraints=["free", "radius", "radius"])
+    assert np.array_equal(result.demos[0].segmentation.labels, synthetic.demo.labels)
+
+
+def test_errors():
+    demo = cable_demo(seed=0).demo
+    with pytest.raises(FitError, match="3 types given for 2 modes"):
+        fit_task([demo], modes=2, constraints=["free", "radius", "radius"])
+    with pytest.raises(FitError, match="mode 5 does not exist"):
+        fit_task([demo], modes=3, constraints=["free", "radius", "radius"], known={5: {"radius": 1}})
+    with pytest.raises(FitError, match="a 'free' constraint has no parameter 'radius'"):
+        fit_task([demo], modes=3, constraints=["free", "radius", "radius"], known={0: {"radius": 1}})
+    with pytest.raises(FitError, match="same keypoints"):
+        fit_task([demo, rake_demo(seed=0).demo])
+    with pytest.raises(FitError, match=r"mode \d has \d+ frames .* expected at least 10"):
+        short = type(demo)(demo.t[:25], demo.keypoints[:25], None, "short")
+        fit_task([short], modes=3, constraints=["free", "radius", "radius"])
