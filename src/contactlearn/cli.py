@@ -191,8 +191,12 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> None:
-    msg = "bench: not implemented yet"
-    raise ContactLearnError(msg)
+    import json
+
+    from .bench import format_results, run_all
+
+    results = run_all()
+    print(json.dumps(results, indent=1, default=str) if args.json else format_results(results))
 
 
 # --- entry point -----------------------------------------------------------------------------
