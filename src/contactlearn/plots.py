@@ -1,82 +1,334 @@
-"""Figures. matplotlib is imported inside each function only (Agg backend, no screen)."""
+"""Figures. matplotlib is imported inside the functions only (Agg backend), never by the core.
+
+Each stage owns its figure functions here; a CLI command that produces a result can draw it.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from numpy.typing import ArrayLike
+if TYPE_CHECKING:
+    from .bags import Replay
 
 
-def plot_segmentation(
-    path: str | Path,
-    t: ArrayLike,
-    poses: ArrayLike,
-    segmentation,
-    *,
-    reference_labels: ArrayLike | None = None,
-) -> Path:
-    """Draw a segmentation: position over time coloured by mode, projected weights beneath.
-
-    Parameters
-    ----------
-    path : output image file (PNG, or any format matplotlib writes)
-    t : (N,) [s]
-    poses : (N, 4, 4) object in base [m]
-    segmentation : contactlearn.segmentation.Segmentation of these frames
-    reference_labels : (N,) int, optional
-        Labels to compare with (e.g. a file's stored labels), drawn as a strip.
-
-    Returns
-    -------
-    Path of the written file
-    """
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
+    """Draw what ``contactlearn fit`` learned into ``directory``.
+
+    One segmentation figure per demonstration (``segmentation_<demo>.png``) and one 3-D figure
+    per constrained mode with its pooled frames and fitted geometry (``mode_<i>_<name>.png``).
+
+    Parameters
+    ----------
+    result : contactlearn.pipeline.TaskFit
+    """
+    import numpy as np
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for demo in result.demos:
+        path = out / f"segmentation_{Path(demo.demo.source).stem}.png"
+        labels = demo.demo.labels
+        plot_segmentation(path, demo.t, demo.poses.poses, demo.segmentation,
+                          reference_labels=None if labels is None else labels[demo.poses.kept])
+        written.append(path)
+    for index, (mode, fit) in enumerate(zip(result.model.modes, result.fits, strict=True)):
+        frames = np.concatenate([d.poses.poses[d.segmentation.labels == index] for d in result.demos])
+        path = out / f"mode_{index}_{mode.name}.png"
+        plot_constraint_fit(path, frames, fit, title=f"mode {index}: {mode.name}")
+        written.append(path)
+    return written
+
+
+# --- segmentation (contactlearn segment --plot, fit --plot) ---------------------------------
+
+
+def plot_segmentation(
+    path: str | os.PathLike[str],
+    t: Any,
+    poses: Any,
+    segmentation: Any,
+    *,
+    reference_labels: Any = None,
+) -> Path:
+    """Draw a segmentation: position over time coloured by mode, projected weights beneath.
+
+    Parameters
+    ----------
+    path : image file (PNG by suffix); written via a temp file, then renamed
+    t : (N,) [s]
+    poses : (N, 4, 4) object in base [m]
+    segmentation : contactlearn.segmentation.Segmentation of these frames
+    reference_labels : (N,) int, optional
+        Labels to compare with (a file's stored labels), drawn as a strip with the agreement.
+
+    Returns
+    -------
+    Path of the written file
+    """
+    import numpy as np
+
+    plt = _pyplot()
     t = np.asarray(t, dtype=np.float64)
     positions = np.asarray(poses, dtype=np.float64)[:, :3, 3]
     labels = np.asarray(segmentation.labels)
-    colours = plt.get_cmap("tab10")
-    rows = 3 if reference_labels is not None else 2
+    colour = plt.get_cmap("tab10")
+    rows = 2 if reference_labels is None else 3
     fig, axes = plt.subplots(
         rows, 1, sharex=True, figsize=(9, 2.2 * rows + 1), height_ratios=[3, 2, 0.6][:rows]
     )
-    ax_pose, ax_weights = axes[0], axes[1]
     for axis, name in enumerate("xyz"):
-        ax_pose.plot(t, positions[:, axis], color="0.75", lw=0.8, zorder=1)
-        ax_pose.scatter(t, positions[:, axis], c=colours(labels % 10), s=5, zorder=2)
-        ax_pose.annotate(
-            name,
-            (t[-1], positions[-1, axis]),
-            xytext=(4, 0),
-            textcoords="offset points",
-            va="center",
-        )
+        axes[0].plot(t, positions[:, axis], color="0.75", lw=0.8, zorder=1)
+        axes[0].scatter(t, positions[:, axis], c=colour(labels % 10), s=5, zorder=2)
+        axes[0].annotate(name, (t[-1], positions[-1, axis]), xytext=(4, 0),
+                         textcoords="offset points", va="center")
+    axes[0].set_ylabel("object position [m]")
+    axes[0].set_title(f"segmentation: {segmentation.n_modes} modes (colour: mode)")
+    for mode in range(segmentation.weights.shape[1]):
+        axes[1].plot(t, segmentation.weights[:, mode], color=colour(mode % 10), label=f"mode {mode}")
+    axes[1].set_ylabel("projected GMM weight")
+    axes[1].set_ylim(-0.05, 1.05)
+    axes[1].legend(loc="center right", fontsize="small")
+    if reference_labels is not None:
+        reference = np.asarray(reference_labels)
+        axes[2].scatter(t, np.zeros_like(t), c=colour(reference % 10), s=12, marker="s")
+        axes[2].set_yticks([])
+        axes[2].set_ylabel("reference", rotation=0, ha="right", va="center")
+        agreement = 100 * np.mean(reference == labels)
+        axes[2].set_title(f"agreement with the reference labels: {agreement:.1f} %", fontsize=9)
     for start in segmentation.boundaries():
         for ax in axes:
             ax.axvline(t[start], color="k", lw=0.8, ls="--")
-    ax_pose.set_ylabel("position [m]")
-    ax_pose.set_title(f"segmentation: {segmentation.n_modes} modes")
-    for mode in range(segmentation.weights.shape[1]):
-        ax_weights.plot(
-            t, segmentation.weights[:, mode], color=colours(mode % 10), label=f"mode {mode}"
-        )
-    ax_weights.set_ylabel("projected weight")
-    ax_weights.set_ylim(-0.05, 1.05)
-    ax_weights.legend(loc="center right", fontsize=8)
-    if reference_labels is not None:
-        reference = np.asarray(reference_labels)
-        axes[2].scatter(t, np.zeros_like(t), c=colours(reference % 10), s=12, marker="s")
-        agreement = np.mean(reference == labels)
-        axes[2].set_yticks([])
-        axes[2].set_ylabel("reference", rotation=0, ha="right", va="center")
-        axes[2].set_title(f"agreement with reference: {100 * agreement:.1f} %", fontsize=9)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
+
+
+# --- replay (contactlearn replay --plot) -----------------------------------------------------
+
+def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -> None:
+    """Draw a replay like the paper's Fig. 6 and save it as an image (PNG by suffix).
+
+    Top: force components at the object (base axes) and their norm, with the free-space
+    threshold. Bottom: residual per constrained mode. Both panels are shaded by the detected mode; samples the
+    monitor flagged invalid are marked along the bottom edge of the residual panel.
+
+    Parameters
+    ----------
+    replay : Replay
+        Output of :func:`contactlearn.bags.replay_recording`.
+    path : str or Path
+        Image file; written via a temp file in the same folder, then renamed.
+    title : str, optional
+        Default: the bag's file name.
+    """
+    import tempfile
+
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 5.5), layout="constrained")
+    ax_force, ax_res = fig.subplots(2, 1, sharex=True)
+    force = replay.wrench_object[:, :3]
+    for k, axis in enumerate("xyz"):
+        ax_force.plot(replay.t, force[:, k], lw=0.8, label=f"$F_{axis}$")
+    ax_force.plot(replay.t, np.linalg.norm(force, axis=1), "k", lw=1.2, label=r"$\|F\|$")
+    ax_force.axhline(replay.force_threshold, color="k", ls=":", lw=0.8, label="free-space threshold")
+    ax_force.set_ylabel("force at object [N]")
+    ax_force.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    colours = _mode_colours(replay)
+    for j, (name, kind) in enumerate(zip(replay.mode_names, replay.mode_types, strict=True)):
+        if kind != "free":  # the free mode's residual is ||f||, drawn above
+            ax_res.plot(replay.t, replay.residuals[:, j], color=colours[name], lw=1.0, label=name)
+    invalid = ~replay.valid
+    if np.any(invalid):
+        ax_res.plot(
+            replay.t[invalid], np.zeros(np.count_nonzero(invalid)), "rx", ms=3, label="invalid sample"
+        )
+    ax_res.set_ylabel("residual [N]")
+    ax_res.set_xlabel("time [s]")
+    _shade_modes(replay, (ax_force, ax_res), colours)
+    ax_res.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    ax_force.set_title(title or f"Replay of {Path(replay.source).name}: detected mode shaded")
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _mode_colours(replay: Replay) -> dict[str, str]:
+    """One colour per mode: modes with residuals first (their line and shading match)."""
+    names = dict.fromkeys([*replay.mode_names, *replay.mode.tolist()])
+    return {name: f"C{i % 10}" for i, name in enumerate(names)}
+
+
+def _shade_modes(replay: Replay, axes: tuple, colours: dict[str, str]) -> None:
+    """Shade each run of one detected mode in its colour, with a legend entry per mode seen."""
+    import numpy as np
+    from matplotlib.patches import Patch
+
+    change = np.flatnonzero(replay.mode[1:] != replay.mode[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(replay.t)]])
+    t_edges = np.concatenate([replay.t, [replay.t[-1]]])
+    for start, end in zip(starts, ends, strict=True):
+        colour = colours[replay.mode[start]]
+        for ax in axes:
+            ax.axvspan(t_edges[start], t_edges[end], color=colour, alpha=0.12, lw=0)
+    seen = [name for name in colours if name in set(replay.mode.tolist())]
+    handles = [Patch(color=colours[name], alpha=0.3, label=f"mode: {name}") for name in seen]
+    axes[0].figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize="small")
+
+
+# --- constraint fits (contactlearn fit --plot) ------------------------------------------------
+
+
+def plot_constraint_fit(ax_or_path: Any, poses: Any, fit: Any, *, title: str | None = None) -> None:
+    """Draw one mode's frames in 3-D with its fitted geometry.
+
+    The object origin's path (inliers dark, rejected frames grey); ``radius``: the centre and the
+    patch of the sphere the frames cover; ``point``: the centre and the point's path;
+    ``line_on_plane``: a patch of the plane and the paths of the edge points p0, p1; ``hinge``:
+    the axis c0-c1 and the paths of p0, p1. Axes are equal [m], base frame.
+
+    Parameters
+    ----------
+    ax_or_path : a matplotlib 3-D Axes to draw into, or an image path (PNG by suffix), written via
+        a temp file in the same folder and renamed
+    poses : (N, 4, 4) object in base frame [m], the frames the fit was made on
+    fit : contactlearn.constraints.fit.ConstraintFit
+    title : default: the type and its rms
+    """
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    poses = np.asarray(poses, dtype=np.float64)
+    if isinstance(ax_or_path, (str, os.PathLike)):
+        fig = Figure(figsize=(6.5, 5.5), layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig, ax = None, ax_or_path
+    origin = poses[:, :3, 3]
+    inliers = np.asarray(fit.inliers, dtype=bool) if len(fit.inliers) == len(poses) else None
+    if inliers is None:
+        ax.plot(*origin.T, ".", ms=2, color="k", label="frames")
+    else:
+        ax.plot(*origin[inliers].T, ".", ms=2, color="k", label="frames")
+        if (~inliers).any():
+            ax.plot(*origin[~inliers].T, "x", ms=3, color="0.6", label="rejected")
+    drawn = _draw_geometry(ax, poses, fit)
+    _equal_axes(ax, np.vstack([origin, drawn]))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize="small")
+    rms = "" if fit.type == "free" else f", rms {fit.rms * 1e3:.2f} mm"
+    ax.set_title(title or f"{fit.type}{rms}")
+    if fig is not None:
+        _save_figure(fig, Path(ax_or_path))
+
+
+def _draw_geometry(ax: Any, poses: Any, fit: Any) -> Any:
+    """Draw the fitted geometry; return the points (M, 3) the axes must show."""
+    import numpy as np
+
+    params = fit.params
+    if fit.type == "radius":
+        center, radius = params["center"], float(params["radius"])
+        directions = poses[:, :3, 3] - center
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        mean = directions.mean(axis=0)
+        mean /= np.linalg.norm(mean)
+        spread = np.arccos(np.clip(directions @ mean, -1, 1)).max() * 1.3 + 0.02
+        u, v = _orthonormal(mean)
+        polar, azimuth = np.meshgrid(np.linspace(0, spread, 8), np.linspace(0, 2 * np.pi, 25))
+        patch = (np.cos(polar)[..., None] * mean + np.sin(polar)[..., None]
+                 * (np.cos(azimuth)[..., None] * u + np.sin(azimuth)[..., None] * v))  # fmt: skip
+        surface = center + radius * patch
+        ax.plot_wireframe(*np.moveaxis(surface, -1, 0), color="C0", lw=0.4, alpha=0.6)
+        ax.plot(*center[:, None], "o", color="C3", label=f"centre, r = {radius:.3f} m")
+        return center[None]
+    elif fit.type == "point":
+        track = np.einsum("nij,j->ni", poses[:, :3, :3], params["point"]) + poses[:, :3, 3]
+        ax.plot(*track.T, "-", color="C1", lw=0.8, label="point (object)")
+        ax.plot(*params["center"][:, None], "o", color="C3", label="centre (base)")
+        return track
+    elif fit.type == "line_on_plane":
+        tracks = [np.einsum("nij,j->ni", poses[:, :3, :3], params[k]) + poses[:, :3, 3]
+                  for k in ("p0", "p1")]  # fmt: skip
+        points = np.vstack(tracks)
+        normal, offset = params["normal"], float(params["offset"])
+        u, v = _orthonormal(normal)
+        mean = points.mean(axis=0)
+        mean = mean - (normal @ mean - offset) * normal
+        half = 0.5 * np.ptp(points @ np.column_stack([u, v]), axis=0).max() + 0.01
+        a, b = np.meshgrid(np.linspace(-half, half, 2), np.linspace(-half, half, 2))
+        plane = mean + a[..., None] * u + b[..., None] * v
+        ax.plot_surface(*np.moveaxis(plane, -1, 0), color="C0", alpha=0.25)
+        for k, track in enumerate(tracks):
+            ax.plot(*track.T, "-", color=f"C{k + 1}", lw=0.8, label=f"edge point p{k}")
+        return points
+    elif fit.type == "hinge":
+        tracks = []
+        for k in (0, 1):
+            tracks.append(np.einsum("nij,j->ni", poses[:, :3, :3], params[f"p{k}"]) + poses[:, :3, 3])
+            ax.plot(*tracks[-1].T, "-", color=f"C{k + 1}", lw=0.8, label=f"hinge point p{k}")
+        c0, c1 = params["c0"], params["c1"]
+        axis = np.vstack([c0 - 0.5 * (c1 - c0), c1 + 0.5 * (c1 - c0)])
+        ax.plot(*axis.T, "-", color="C3", lw=2, label="hinge axis c0-c1")
+        return np.vstack([axis, *tracks])
+    return np.zeros((0, 3))
+
+
+def _orthonormal(n: Any) -> tuple[Any, Any]:
+    """Two unit vectors completing ``n`` to an orthonormal basis."""
+    import numpy as np
+
+    helper = np.eye(3)[np.argmin(np.abs(n))]
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _equal_axes(ax: Any, points: Any) -> None:
+    import numpy as np
+
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
+    half = max(np.ptp(points, axis=0).max() / 2, 0.01)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+
+
+def _save_figure(fig: Any, path: Path) -> None:
+    """Write via a temp file in the same folder, then rename."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,699 @@
+"""Fit a constraint type to the frames of one mode: CasADi + IPOPT with the paper's H-infinity slack.
+
+The problem, for the inlier frames t (weights w_t) and the fitted parameters theta::
+
+    minimize  sum_t w_t |h_t / sigma|^2 / W  +  beta(theta) / sigma^2  +  SLACK_WEIGHT * s
+    s.t.      -s <= h_tj / sigma <= s      (every row j of every inlier frame t)
+              |n| = 1 for unit-norm parameters, gauge(theta) = 0,   s >= 0
+
+with ``W = sum_t w_t``. This is the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals
+whitened by the robust residual scale ``sigma``, divided by N: the same minimizer, well scaled.
+The sum is built once per (type, known parameters, frame capacity) as ``residual_function().map``
+and the compiled solver is cached; the slack rows are imposed on an active set of the frames
+with the largest residuals (exact: the solve is repeated until no other frame violates them),
+so IPOPT's linear algebra does not grow with the number of frames.
+
+Outliers (frames of a neighbouring mode) are rejected by a trimmed refit: start from the
+closed-form guess on the best-fitting half, then keep frames within ``TRIM_CUTOFF`` robust
+(MAD-type) scales, refit, repeat until the inlier set is stable.
+
+Uncertainty: see :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
+``groups`` holds several) refitted by Gauss-Newton, plus a systematic term for the part of the
+residual that is smooth in time (model or calibration error) counted once per demonstration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache, lru_cache
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.stats import chi, chi2
+
+from ..errors import FitError
+from ..geometry import check_poses
+from . import get_constraint
+from .base import Array, Constraint, Params, pose_columns
+
+MIN_FRAMES = 10
+#: Weight of the slack s (in robust residual scales) against the mean squared whitened residual.
+SLACK_WEIGHT = 0.01
+#: Frames farther than this many robust scales (chi quantile for the row count) are outliers.
+TRIM_PROBABILITY = 0.999
+CONFIDENCE = 0.95
+#: A fitted length is determined when its 95 % half-width is below this [m] ...
+LENGTH_TOLERANCE = 0.01
+#: ... and a unit direction when its 95 % half-width is below this [rad] (about 2 degrees).
+DIRECTION_TOLERANCE = 0.035
+BOOTSTRAP_REPLICATES = 64
+ACTIVE_SLOTS = 16
+MAX_SQP_STEPS = 10
+#: The SQP stops when no parameter moves more than this [m, or unitless for a normal].
+STEP_TOLERANCE = 1e-7
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": 0,
+    "ipopt.sb": "yes",
+    "ipopt.max_iter": 200,
+    "ipopt.tol": 1e-8,
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_init": 1e-5,
+    "expand": True,
+}
+
+#: What motion would pin each type down, for ``ConstraintFit.advice``.
+MOTION_ADVICE = {
+    "radius": "sweep the object over a wider patch of the sphere, in two directions",
+    "point": "rotate the object further, about more than one axis, around the contact point",
+    "line_on_plane": "slide the edge over a wider area and turn it about the surface normal",
+    "hinge": "rotate the object further about the hinge axis",
+}
+
+
+@dataclass(frozen=True)
+class ConstraintFit:
+    """The result of fitting one constraint type to the frames of one mode.
+
+    ``params`` follows the type's Param layout (known parameters included, as given);
+    ``covariance`` holds, per fitted (not known) parameter, its (size, size) covariance [m^2, or
+    rad^2-like for a unit normal]. The 95 % region of a parameter of size k is the ellipsoid
+    ``(x - x_fit)^T C^-1 (x - x_fit) <= chi2_k(0.95)`` (see :meth:`mahalanobis2`).
+    """
+
+    type: str
+    params: dict[str, np.ndarray]
+    n_frames: int
+    rms: float
+    max: float
+    converged: bool
+    solver: str
+    iterations: int
+    covariance: dict[str, np.ndarray]
+    determined: bool
+    advice: str
+    inliers: np.ndarray = field(repr=False)
+    #: Robust white-noise scale of the residual [m] (high-pass part), used by the selection.
+    noise: float = 0.0
+
+    def residuals(self, poses: ArrayLike) -> Array:
+        """Per-frame residual norm (N,) [m] for poses (N, 4, 4) object in base."""
+        cls = get_constraint(self.type)
+        return np.linalg.norm(cls.residuals(self.params, check_poses(poses)), axis=1)
+
+    def mahalanobis2(self, name: str, value: ArrayLike) -> float:
+        """Squared Mahalanobis distance of ``value`` from the fitted ``name``.
+
+        Uses the pseudo-inverse on the covariance's range: a unit normal has no variance along
+        itself, a gauge-fixed point none along its axis; a step outside the range is infinite.
+        """
+        diff = np.atleast_1d(np.asarray(value, dtype=np.float64) - self.params[name]).ravel()
+        cov = np.atleast_2d(self.covariance[name])
+        if not np.all(np.isfinite(cov)):
+            return 0.0
+        vals, vecs = np.linalg.eigh(cov)
+        keep = vals > 1e-12 * max(vals.max(), 1e-300)
+        coords = vecs.T @ diff
+        if np.any(np.abs(coords[~keep]) > 1e-9 + 1e-6 * np.linalg.norm(diff)) and name not in (
+            self._unit_params()
+        ):
+            return float("inf")
+        return float(np.sum(coords[keep] ** 2 / vals[keep]))
+
+    def in_region(self, name: str, value: ArrayLike) -> bool:
+        """Whether ``value`` lies in the 95 % region of the fitted parameter ``name``.
+
+        The region is the ellipsoid ``d^T C^+ d <= chi2_k(0.95)``, k = the rank of C (3 for a
+        centre, 2 for a unit normal, whose step off the unit sphere is ignored).
+        """
+        cov = np.atleast_2d(self.covariance[name])
+        rank = int(np.sum(np.linalg.eigvalsh(cov) > 1e-12 * max(np.abs(cov).max(), 1e-300)))
+        return self.mahalanobis2(name, value) <= chi2.ppf(CONFIDENCE, max(rank, 1))
+
+    def _unit_params(self) -> set[str]:
+        return {p.name for p in get_constraint(self.type).params if p.unit_norm}
+
+    def half_widths(self) -> dict[str, float]:
+        """Largest 95 % half-width per fitted parameter (semi-axis of its region) [m]."""
+        out = {}
+        for name, cov in self.covariance.items():
+            cov = np.atleast_2d(cov)
+            largest = max(float(np.linalg.eigvalsh(cov)[-1]), 0.0)
+            out[name] = float(np.sqrt(largest * chi2.ppf(CONFIDENCE, len(cov))))
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (parameters are written by the task model, not here)."""
+        return {
+            "n_frames": self.n_frames,
+            "rms": self.rms,
+            "max": self.max,
+            "converged": self.converged,
+            "solver": self.solver,
+            "iterations": self.iterations,
+            "covariance": {k: np.atleast_2d(v).tolist() for k, v in self.covariance.items()},
+            "determined": self.determined,
+            "advice": self.advice,
+        }
+
+
+def fit_constraint(
+    kind: str,
+    poses: ArrayLike,
+    *,
+    keypoints: ArrayLike | None = None,
+    known: Mapping[str, ArrayLike] | None = None,
+    groups: ArrayLike | None = None,
+    random_state: int = 0,
+    polish: bool = True,
+    uncertainty: bool = True,
+) -> ConstraintFit:
+    """Fit constraint type ``kind`` to the frames of one mode.
+
+    Parameters
+    ----------
+    kind : a registered type name (``free``, ``radius``, ``point``, ``line_on_plane``, ``hinge``)
+    poses : (N, 4, 4) object in base frame [m], N >= 10
+    keypoints : (K, 3) reference keypoints in the object frame [m], for the initial guess
+    known : parameter values to hold fixed, e.g. ``{"radius": 0.28}`` [m]
+    groups : (N,) int, the demonstration each frame comes from (for the bootstrap over demos)
+    random_state : seed of the bootstrap
+    polish : run the IPOPT problem (H-infinity slack) after the Gauss-Newton trimming rounds;
+        False is a quick screening fit (the type selection uses it for every candidate)
+    uncertainty : compute the covariance and ``determined`` (False: empty, not determined)
+
+    Returns
+    -------
+    ConstraintFit
+
+    Raises
+    ------
+    FitError
+        Unknown type, fewer than 10 frames, a ``known`` name the type lacks, bad ``groups``.
+    """
+    cls = get_constraint(kind)
+    poses = check_poses(poses)
+    if len(poses) < MIN_FRAMES:
+        msg = f"constraint '{kind}': expected at least {MIN_FRAMES} frames, got {len(poses)}"
+        raise FitError(msg)
+    known_values = _check_known(cls, known)
+    groups = _check_groups(groups, len(poses), kind)
+    if cls.n_rows == 0:
+        return _free_fit(kind, len(poses))
+    kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
+    model = _model(cls, tuple(sorted(known_values)))
+    theta, inliers, stats = _trimmed_fit(model, poses, kp, known_values, polish)
+    params = cls.canonical(cls.unflatten(theta))
+    theta = cls.flatten(params)
+    norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
+    if uncertainty:
+        covariance, noise = _covariance(model, theta, poses[inliers], groups[inliers], random_state)
+        determined, advice = _judge(cls, covariance)
+    else:
+        covariance, noise, determined, advice = {}, 0.0, False, "uncertainty not computed"
+    return ConstraintFit(
+        type=kind,
+        params=params,
+        n_frames=int(inliers.sum()),
+        rms=float(np.sqrt(np.mean(norms[inliers] ** 2))),
+        max=float(norms[inliers].max()),
+        converged=stats["success"],
+        solver=stats["return_status"],
+        iterations=stats["iter_count"],
+        covariance=covariance,
+        determined=determined,
+        advice=advice,
+        inliers=inliers,
+        noise=noise,
+    )
+
+
+# --- input checks ---------------------------------------------------------------------------
+
+
+def _check_known(cls: type[Constraint], known: Mapping[str, ArrayLike] | None) -> Params:
+    sizes = {p.name: p.size for p in cls.params}
+    out: Params = {}
+    for name, value in (known or {}).items():
+        if name not in sizes:
+            expected = ", ".join(sizes) or "none"
+            msg = f"constraint '{cls.type}': known parameter {name!r} is not one of {expected}"
+            raise FitError(msg)
+        array = np.asarray(value, dtype=np.float64)
+        if array.size != sizes[name] or not np.all(np.isfinite(array)):
+            msg = (
+                f"constraint '{cls.type}': known {name!r} must be {sizes[name]} finite "
+                f"number(s), got {np.asarray(value).tolist()!r}"
+            )
+            raise FitError(msg)
+        out[name] = array.reshape(()) if sizes[name] == 1 else array.reshape(sizes[name])
+    return out
+
+
+def _check_groups(groups: ArrayLike | None, n: int, kind: str) -> Array:
+    if groups is None:
+        return np.zeros(n, dtype=np.int64)
+    groups = np.asarray(groups)
+    if groups.shape != (n,):
+        msg = f"constraint '{kind}': groups must have shape ({n},), got {groups.shape}"
+        raise FitError(msg)
+    return np.unique(groups, return_inverse=True)[1].astype(np.int64)
+
+
+def _free_fit(kind: str, n: int) -> ConstraintFit:
+    return ConstraintFit(
+        type=kind, params={}, n_frames=n, rms=0.0, max=0.0, converged=True,
+        solver="closed_form", iterations=0, covariance={}, determined=True, advice="",
+        inliers=np.ones(n, dtype=bool),
+    )  # fmt: skip
+
+
+# --- the parameter model (no frames): index maps, equality rows, regularization ----------
+
+
+@dataclass(frozen=True, eq=False)  # hashed by identity: one instance per (type, known)
+class _Model:
+    cls: type[Constraint]
+    known: tuple[str, ...]
+    free_index: Array  # positions of the fitted entries in the full theta vector
+    known_index: Array
+    n_eq: int
+    #: theta -> (eq rows, d eq / d free, beta, d beta / d free, d2 beta / d free2)
+    aux: ca.Function
+
+
+def _param_index(cls: type[Constraint], names: tuple[str, ...]) -> Array:
+    out, start = [], 0
+    for param in cls.params:
+        if param.name in names:
+            out.extend(range(start, start + param.size))
+        start += param.size
+    return np.asarray(out, dtype=np.int64)
+
+
+def _equality_rows(cls: type[Constraint], theta: dict, known: tuple[str, ...]) -> ca.SX:
+    """Unit norm of fitted unit-norm parameters, and the gauge unless a gauge parameter is known."""
+    rows = [ca.sumsqr(theta[p.name]) - 1 for p in cls.params if p.unit_norm and p.name not in known]
+    if cls.gauge_params and not set(cls.gauge_params) & set(known):
+        rows.append(cls.gauge(theta))
+    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+
+@cache
+def _model(cls: type[Constraint], known: tuple[str, ...]) -> _Model:
+    known_index = _param_index(cls, known)
+    free_index = np.setdiff1d(np.arange(cls.n_params()), known_index)
+    theta = ca.SX.sym("theta", cls.n_params())
+    named = cls.symbolic_params(theta)
+    free = theta[free_index.tolist()]
+    eq = _equality_rows(cls, named, known)
+    beta = cls.regularization(named)
+    grad, hess = ca.jacobian(beta, free), ca.hessian(beta, free)[0]
+    aux = ca.Function(f"aux_{cls.type}", [theta], [eq, ca.jacobian(eq, free), beta, grad, hess])
+    return _Model(cls, known, free_index, known_index, eq.shape[0], aux)
+
+
+def _linearize(model: _Model, theta: Array, columns: Array) -> tuple[Array, Array]:
+    """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
+    cls, n = model.cls, columns.shape[1]
+    h, J = _theta_jacobian(cls).map(n)(theta, columns)
+    h = np.asarray(h).T
+    J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
+    return h, J[:, :, model.free_index]
+
+
+@cache
+def _theta_jacobian(cls: type[Constraint]) -> ca.Function:
+    """(theta, pose) -> (h (n_rows,), dh/dtheta (n_rows, n_params)) for one frame."""
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    h = cls.residual_function()(theta, pose)
+    return ca.Function(f"dh_{cls.type}", [theta, pose], [h, ca.jacobian(h, theta)])
+
+
+@lru_cache(maxsize=32)
+def _residual_map(cls: type[Constraint], n: int) -> ca.Function:
+    return cls.residual_function().map(n)
+
+
+def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    """Per-frame residual norms (N,) [m] for pose columns (12, N)."""
+    rows = _residual_map(cls, columns.shape[1])(theta, columns)
+    return np.linalg.norm(np.asarray(rows), axis=0)
+
+
+def _constraint_basis(model: _Model, theta: Array) -> Array:
+    """Basis (n_free, k) of parameter steps that keep the equality rows (unit norm, gauge)."""
+    n_free = len(model.free_index)
+    if model.n_eq == 0:
+        return np.eye(n_free)
+    A = np.asarray(model.aux(theta)[1])
+    _, s, Vt = np.linalg.svd(A)
+    rank = int(np.sum(s > 1e-9 * max(s.max(), 1.0)))
+    return Vt[rank:].T
+
+
+# --- Gauss-Newton (trimming rounds, cross-validation) --------------------------------------
+
+
+@cache
+def _normal_equations(cls: type[Constraint]) -> ca.Function:
+    """(theta, pose, w) -> (w |h|^2, w J^T h, w J^T J) for one frame, J = dh/dtheta."""
+    theta = ca.SX.sym("theta", cls.n_params())
+    pose = ca.SX.sym("pose", 12)
+    weight = ca.SX.sym("weight")
+    h = cls.residual_function()(theta, pose)
+    J = ca.jacobian(h, theta)
+    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * (J.T @ J)]
+    return ca.Function(f"normal_{cls.type}", [theta, pose, weight], terms)
+
+
+@lru_cache(maxsize=32)
+def _normal_map(cls: type[Constraint], n: int) -> ca.Function:
+    """:func:`_normal_equations` summed over n frames inside CasADi (map with reduction)."""
+    return _normal_equations(cls).map(n, [True, False, False], [True, True, True])
+
+
+def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
+                  steps: int = 30) -> Array:  # fmt: skip
+    """Minimize ``sum w |h|^2 + W beta`` s.t. the equality rows, by Gauss-Newton SQP steps.
+
+    Each step solves the KKT system of the linearized rows and equality constraints; a step
+    that does not lower the merit (cost + squared equality violation) is halved.
+    """
+    total = weights.sum()
+    normal = _normal_map(model.cls, columns.shape[1])
+    free = model.free_index
+
+    def evaluate(th: Array):
+        cost, grad, hess = normal(th, columns, weights[None, :])
+        eq, A, beta, beta_grad, beta_hess = (np.asarray(x) for x in model.aux(th))
+        value = float(cost) + total * beta.item()
+        merit = value + 1e-2 * total * float(np.sum(eq**2))
+        g = 2.0 * np.asarray(grad).ravel()[free] + total * beta_grad.ravel()
+        H = 2.0 * np.asarray(hess)[np.ix_(free, free)] + total * beta_hess
+        return merit, g, H, eq.ravel(), A
+
+    current, g, H, eq, A = evaluate(theta)
+    for _ in range(steps):
+        H = H + 1e-9 * np.trace(H) / len(H) * np.eye(len(H))
+        kkt = np.block([[H, A.T], [A, np.zeros((len(A), len(A)))]])
+        step = np.linalg.lstsq(kkt, -np.concatenate([g, eq]), rcond=None)[0][: len(H)]
+        for _ in range(8):
+            trial = theta.copy()
+            trial[free] += step
+            new = evaluate(trial)
+            if np.isfinite(new[0]) and new[0] <= current:
+                break
+            step = 0.5 * step
+        else:
+            break
+        done = current - new[0] <= 1e-12 * max(current, 1e-30)
+        theta, (current, g, H, eq, A) = trial, new
+        if done:
+            break
+    return theta
+
+
+def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str, ArrayLike] | None
+                       = None, *, folds: int = 5) -> Array:  # fmt: skip
+    """Per-frame residual norms (N,) [m] of all frames, each predicted by a refit without it.
+
+    The frames are cut into ``folds`` contiguous blocks; for each block the parameters are
+    refitted on the other blocks' inliers (Gauss-Newton from ``fit``, same known parameters and
+    gauge) and the block's residuals are evaluated -- outliers included, so a type that fits
+    only a minority of the frames predicts the rest badly. Used by the type selection.
+    """
+    cls = get_constraint(fit.type)
+    model = _model(cls, tuple(sorted(_check_known(cls, known))))
+    columns = pose_columns(check_poses(poses))
+    theta = cls.flatten(fit.params)
+    edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)
+    out = []
+    for start, stop in zip(edges[:-1], edges[1:], strict=True):
+        weights = fit.inliers.astype(float)
+        weights[start:stop] = 0.0
+        refit = _gauss_newton(model, theta, columns, weights, steps=5)
+        out.append(_norms(cls, refit, columns[:, start:stop]))
+    return np.concatenate(out)
+
+
+# --- robust (trimmed) fitting ---------------------------------------------------------------
+
+
+def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
+    """Noise scale [m] from per-frame residual norms: a quantile / that quantile of chi(n_rows)."""
+    return max(float(np.quantile(norms, quantile)) / chi.ppf(quantile, n_rows), 1e-7)
+
+
+def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
+                 polish: bool) -> tuple[Array, Array, dict]:  # fmt: skip
+    """Trimmed fit: best-half start, Gauss-Newton trimming rounds, then IPOPT if ``polish``.
+
+    The first inlier set keeps frames within the cutoff of a scale from the 25 % quantile of the
+    residuals (robust to up to 75 % outliers); later rounds use the inliers' median.
+    """
+    cls = model.cls
+    columns = pose_columns(poses)
+    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
+    theta = _guess(cls, poses, keypoints, known)
+    norms = _norms(cls, theta, columns)
+    half = norms <= np.median(norms)
+    if half.sum() >= MIN_FRAMES:
+        theta = _guess(cls, poses[half], keypoints, known)
+        norms = _norms(cls, theta, columns)
+    inliers = norms <= cutoff * _robust_scale(norms, cls.n_rows, 0.25)
+    stats = {"success": True, "return_status": "gauss_newton", "iter_count": 0}
+    for _ in range(2 if polish else 1):
+        theta, inliers, norms = _trim_rounds(model, theta, columns, inliers, cutoff)
+        if not polish:
+            break
+        scale = _robust_scale(norms[inliers], cls.n_rows)
+        theta, stats = _polish(model, theta, columns, inliers.astype(float), scale, stats)
+        norms = _norms(cls, theta, columns)
+        new = norms <= cutoff * _robust_scale(norms[inliers], cls.n_rows)
+        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return theta, inliers, stats
+
+
+def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cutoff: float
+                 ) -> tuple[Array, Array, Array]:  # fmt: skip
+    """Gauss-Newton on the inliers, re-select inliers, until the set is stable (<= 6 rounds)."""
+    for _ in range(6):
+        theta = _gauss_newton(model, theta, columns, inliers.astype(float))
+        norms = _norms(model.cls, theta, columns)
+        new = norms <= cutoff * _robust_scale(norms[inliers], model.cls.n_rows)
+        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return theta, inliers, norms
+
+
+def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
+    guess = cls.initial_guess(poses, keypoints)
+    return cls.flatten({**guess, **known})
+
+
+# --- the IPOPT problem ------------------------------------------------------------------------
+
+
+@cache
+def _solver(model: _Model) -> ca.Function:
+    """The IPOPT subproblem at theta_k (built once per type and known names; see the docstring).
+
+    ``sum_t w_t |h_t(theta_k + d)|^2`` enters through its exact value ``c``, gradient ``2 b``
+    and Gauss-Newton Hessian ``2 A`` at theta_k, summed over all frames beforehand by the
+    mapped, reduced :func:`_normal_equations`; the slack rows and the equality rows are exact.
+    """
+    cls = model.cls
+    n_free, n_theta = len(model.free_index), cls.n_params()
+    step = ca.MX.sym("step", n_free)
+    slack = ca.MX.sym("slack")
+    base = ca.MX.sym("theta_k", n_theta)
+    A = ca.MX.sym("A", n_free, n_free)
+    b = ca.MX.sym("b", n_free)
+    c = ca.MX.sym("c")
+    total = ca.MX.sym("W")
+    active = ca.MX.sym("active", 12, ACTIVE_SLOTS)
+    mask = ca.MX.sym("mask", 1, ACTIVE_SLOTS)
+    scale = ca.MX.sym("scale")
+    selector = np.zeros((n_theta, n_free))
+    selector[model.free_index, np.arange(n_free)] = 1.0
+    theta = base + ca.DM(selector) @ step
+    sum_sq = c + 2 * ca.dot(b, step) + ca.bilin(A, step, step)
+    eq, _, beta, _, _ = model.aux(theta)
+    objective = sum_sq / (total * scale**2) + beta / scale**2 + SLACK_WEIGHT * slack
+    rows = ca.repmat(mask, cls.n_rows, 1) * cls.residual_function().map(ACTIVE_SLOTS)(theta, active)
+    rows = ca.vec(rows) / scale
+    nlp = {
+        "x": ca.vertcat(step, slack),
+        "p": ca.vertcat(base, ca.vec(A), b, c, total, ca.vec(active), mask.T, scale),
+        "f": objective,
+        "g": ca.vertcat(rows - slack, rows + slack, eq),
+    }
+    return ca.nlpsol(f"fit_{cls.type}", "ipopt", nlp, IPOPT_OPTIONS)
+
+
+def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: float,
+            previous: dict) -> tuple[Array, dict]:  # fmt: skip
+    """SQP: IPOPT on the subproblem at theta_k, until the step vanishes and no frame outside
+    the active set exceeds the slack."""
+    cls, free = model.cls, model.free_index
+    solver = _solver(model)
+    normal = _normal_map(cls, columns.shape[1])
+    slots = cls.n_rows * ACTIVE_SLOTS
+    lbg = np.concatenate([np.full(slots, -np.inf), np.zeros(slots + model.n_eq)])
+    ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
+    lbx = np.r_[np.full(len(free), -np.inf), 0.0]
+    chosen = np.zeros(0, dtype=np.int64)
+    iterations, stats = previous["iter_count"], {}
+    for _ in range(MAX_SQP_STEPS):
+        c, b, A = normal(theta, columns, weights[None, :])
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        chosen = _active_set(chosen, worst)
+        act = np.repeat(columns[:, chosen[:1]], ACTIVE_SLOTS, axis=1)
+        act[:, : len(chosen)] = columns[:, chosen]
+        mask = np.zeros(ACTIVE_SLOTS)
+        mask[: len(chosen)] = 1.0
+        p = np.concatenate([theta, np.asarray(A)[np.ix_(free, free)].ravel(order="F"),
+                            np.asarray(b).ravel()[free], [float(c), weights.sum()],
+                            act.ravel(order="F"), mask, [scale]])  # fmt: skip
+        x0 = np.r_[np.zeros(len(free)), worst.max() / scale]
+        sol = solver(x0=x0, p=p, lbx=lbx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        iterations += stats["iter_count"]
+        x = np.asarray(sol["x"]).ravel()
+        theta = theta.copy()
+        theta[free] += x[:-1]
+        worst = _row_max(cls, theta, columns) * (weights > 0)
+        small = np.max(np.abs(x[:-1]), initial=0.0) <= STEP_TOLERANCE
+        if small and worst.max() <= x[-1] * scale * (1 + 1e-6) + 1e-12:
+            break
+    return theta, dict(stats, iter_count=iterations)
+
+
+def _active_set(chosen: Array, worst: Array) -> Array:
+    """The frames with the largest |h| (keeping earlier ones that are still large)."""
+    before = set(chosen.tolist())
+    new = [i for i in np.argsort(-worst)[:ACTIVE_SLOTS].tolist() if i not in before]
+    keep = [i for i in before if worst[i] > 0.5 * worst.max()]
+    return np.asarray((keep + new)[:ACTIVE_SLOTS], dtype=np.int64)
+
+
+def _row_max(cls: type[Constraint], theta: Array, columns: Array) -> Array:
+    """Per-frame largest |row| (N,) [m]."""
+    return np.abs(np.asarray(_residual_map(cls, columns.shape[1])(theta, columns))).max(axis=0)
+
+
+# --- uncertainty ----------------------------------------------------------------------------
+
+
+def _block_length(series: Array) -> int:
+    """Integrated autocorrelation time (Sokal's window, c = 5), rounded up: block length."""
+    x = series - series.mean()
+    n = len(x)
+    if n < 4 or not np.any(x):
+        return 1
+    spectrum = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    acf = acf / acf[0]
+    tau = 1.0
+    for window in range(1, n):
+        tau = 1.0 + 2.0 * acf[1 : window + 1].sum()
+        if window >= 5.0 * tau:
+            break
+    return int(np.clip(np.ceil(tau), 1, max(1, n // 4)))
+
+
+def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator) -> Array:
+    """Frame multiplicities of one moving-block bootstrap replicate (demos resampled too)."""
+    ids = np.unique(groups)
+    chosen = rng.choice(ids, size=len(ids), replace=True) if len(ids) > 1 else ids
+    weights = np.zeros(len(groups))
+    for g in chosen:
+        index = np.flatnonzero(groups == g)
+        n, length = len(index), blocks[g]
+        starts = rng.integers(0, n - length + 1, size=int(np.ceil(n / length)))
+        picks = (starts[:, None] + np.arange(length)).ravel()[:n]
+        np.add.at(weights, index[picks], 1.0)
+    return weights
+
+
+def _white_and_smooth(h: Array, groups: Array) -> tuple[float, float]:
+    """Split residual variance into white noise and a part smooth in time, [m^2] each.
+
+    White: robust variance of the first differences / 2 within each demo. Smooth: the rest,
+    counted only beyond four standard errors of the white estimate (else it is sampling noise).
+    """
+    diffs = [np.diff(h[groups == g], axis=0) for g in np.unique(groups)]
+    diffs = np.concatenate([d for d in diffs if len(d)]).ravel()
+    white = (1.4826 * np.median(np.abs(diffs - np.median(diffs)))) ** 2 / 2.0
+    total = float(np.mean(h**2))
+    margin = 4.0 * np.sqrt(2.0 / h.size)
+    return white, max(total - white * (1.0 + margin), 0.0)
+
+
+def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
+                random_state: int) -> tuple[dict[str, Array], float]:  # fmt: skip
+    """Covariance per fitted parameter, and the white-noise scale of the residual [m].
+
+    ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits
+    on moving-block bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
+    resampled as clusters when there are several). ``C_sys``: the residual's smooth-in-time part
+    (variance ``s2``) may be model or calibration error that averaging frames does not remove, so
+    it is propagated as ``s2 (J^T J)^-1 N / G`` -- one independent realization per demo (G demos).
+    """
+    cls = model.cls
+    columns = pose_columns(poses)
+    Z = _constraint_basis(model, theta)
+    h, J = _linearize(model, theta, columns)
+    white, smooth = _white_and_smooth(h, groups)
+    Jz = J @ Z
+    info = np.einsum("nmi,nmj->ij", Jz, Jz)
+    info_inv = Z @ np.linalg.pinv(info) @ Z.T
+    n_groups = len(np.unique(groups))
+    c_sys = smooth * info_inv * len(poses) / n_groups
+    norms = np.linalg.norm(h, axis=1)
+    blocks = {g: _block_length(norms[groups == g]) for g in np.unique(groups)}
+    rng = np.random.default_rng(random_state)
+    weights = np.stack([_bootstrap_weights(groups, blocks, rng) for _ in range(BOOTSTRAP_REPLICATES)])
+    H = np.einsum("bn,nmi,nmj->bij", weights, Jz, Jz)
+    g = np.einsum("bn,nmi,nm->bi", weights, Jz, h)
+    steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
+    c_boot = np.atleast_2d(np.cov(steps.T))
+    total = c_boot + c_sys
+    out: dict[str, Array] = {}
+    start = 0
+    for param in cls.params:
+        if param.name in model.known:
+            continue
+        out[param.name] = total[start : start + param.size, start : start + param.size]
+        start += param.size
+    return out, float(np.sqrt(white))
+
+
+def _judge(cls: type[Constraint], covariance: dict[str, Array]) -> tuple[bool, str]:
+    """Determined when every fitted parameter's 95 % half-width is within its tolerance."""
+    unit = {p.name for p in cls.params if p.unit_norm}
+    loose = []
+    for name, cov in covariance.items():
+        cov = np.atleast_2d(cov)
+        if not np.all(np.isfinite(cov)):
+            loose.append(f"{name} (unbounded)")
+            continue
+        half = float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0) * chi2.ppf(CONFIDENCE, len(cov))))
+        if name in unit and half > DIRECTION_TOLERANCE:
+            loose.append(f"{name} (+-{np.degrees(half):.1f} deg)")
+        elif name not in unit and half > LENGTH_TOLERANCE:
+            loose.append(f"{name} (+-{100 * half:.1f} cm)")
+    if not loose:
+        return True, ""
+    advice = (
+        f"the frames do not determine {', '.join(loose)} at 95 %: "
+        f"{MOTION_ADVICE[cls.type]}, or give the parameter as known"
+    )
+    return False, advice
