@@ -51,6 +51,73 @@ def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
     return written
 
 
+# --- segmentation (contactlearn segment --plot, fit --plot) ---------------------------------
+
+
+def plot_segmentation(
+    path: str | os.PathLike[str],
+    t: Any,
+    poses: Any,
+    segmentation: Any,
+    *,
+    reference_labels: Any = None,
+) -> Path:
+    """Draw a segmentation: position over time coloured by mode, projected weights beneath.
+
+    Parameters
+    ----------
+    path : image file (PNG by suffix); written via a temp file, then renamed
+    t : (N,) [s]
+    poses : (N, 4, 4) object in base [m]
+    segmentation : contactlearn.segmentation.Segmentation of these frames
+    reference_labels : (N,) int, optional
+        Labels to compare with (a file's stored labels), drawn as a strip with the agreement.
+
+    Returns
+    -------
+    Path of the written file
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    t = np.asarray(t, dtype=np.float64)
+    positions = np.asarray(poses, dtype=np.float64)[:, :3, 3]
+    labels = np.asarray(segmentation.labels)
+    colour = plt.get_cmap("tab10")
+    rows = 2 if reference_labels is None else 3
+    fig, axes = plt.subplots(
+        rows, 1, sharex=True, figsize=(9, 2.2 * rows + 1), height_ratios=[3, 2, 0.6][:rows]
+    )
+    for axis, name in enumerate("xyz"):
+        axes[0].plot(t, positions[:, axis], color="0.75", lw=0.8, zorder=1)
+        axes[0].scatter(t, positions[:, axis], c=colour(labels % 10), s=5, zorder=2)
+        axes[0].annotate(name, (t[-1], positions[-1, axis]), xytext=(4, 0),
+                         textcoords="offset points", va="center")
+    axes[0].set_ylabel("object position [m]")
+    axes[0].set_title(f"segmentation: {segmentation.n_modes} modes (colour: mode)")
+    for mode in range(segmentation.weights.shape[1]):
+        axes[1].plot(t, segmentation.weights[:, mode], color=colour(mode % 10), label=f"mode {mode}")
+    axes[1].set_ylabel("projected GMM weight")
+    axes[1].set_ylim(-0.05, 1.05)
+    axes[1].legend(loc="center right", fontsize="small")
+    if reference_labels is not None:
+        reference = np.asarray(reference_labels)
+        axes[2].scatter(t, np.zeros_like(t), c=colour(reference % 10), s=12, marker="s")
+        axes[2].set_yticks([])
+        axes[2].set_ylabel("reference", rotation=0, ha="right", va="center")
+        agreement = 100 * np.mean(reference == labels)
+        axes[2].set_title(f"agreement with the reference labels: {agreement:.1f} %", fontsize=9)
+    for start in segmentation.boundaries():
+        for ax in axes:
+            ax.axvline(t[start], color="k", lw=0.8, ls="--")
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    path = Path(path)
+    _save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 # --- replay (contactlearn replay --plot) -----------------------------------------------------
 
 def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -> None:
