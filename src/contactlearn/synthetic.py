@@ -34,7 +34,7 @@ class SyntheticDemo:
 
 def cable_demo(
     *,
-    pivots: tuple[tuple[float, float, float], ...] = ((-0.31, -0.36, -0.04), (-0.05, -0.45, 0.0)),
+    pivot: tuple[float, float, float] = (-0.31, -0.36, -0.04),
     radii: tuple[float, ...] = (0.28, 0.14),
     frames_per_mode: int = 150,
     sweep: float = 0.5,
@@ -44,25 +44,27 @@ def cable_demo(
 ) -> SyntheticDemo:
     """A plug (one keypoint) in free space, then taut on a sphere around each pivot in turn.
 
+    The first pivot is ``pivot``; each next pivot is placed so that the plug, back where its
+    sweep around the previous pivot began, is exactly taut around it: the path is continuous.
+
     Parameters
     ----------
-    pivots : centres (3,) in base [m], one per constrained mode
+    pivot : centre (3,) of the first pivot in base [m]
     radii : cable length to each pivot [m]
     sweep : half-width [rad] of the patch swept on each sphere
     noise : keypoint noise standard deviation [m]
     rate : camera rate [Hz]
     """
     rng = np.random.default_rng(seed)
+    s = np.linspace(0.0, 1.0, frames_per_mode)
+    centre = np.asarray(pivot, dtype=np.float64)
     segments, truth, types = [], [{}], ["free"]
-    for centre, radius in zip(pivots, radii, strict=True):
-        centre = np.asarray(centre, dtype=np.float64)
-        s = np.linspace(0.0, 1.0, frames_per_mode)
-        azimuth = -np.pi / 2 + sweep * np.sin(2 * np.pi * s) + rng.uniform(-0.2, 0.2)
-        elevation = 0.5 + 0.5 * sweep * np.sin(4 * np.pi * s + 0.3)
-        direction = np.column_stack(
-            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
-        )
-        segments.append(centre + radius * direction)
+    for k, radius in enumerate(radii):
+        azimuth = -np.pi / 2 + 0.6 * k + rng.uniform(-0.2, 0.2) + sweep * np.sin(2 * np.pi * s)
+        elevation = 0.5 + 0.4 * k + 0.5 * sweep * np.sin(4 * np.pi * s)
+        if k:  # the new pivot sits so that the current plug position is taut around it
+            centre = segments[-1][-1] - radius * _direction(azimuth[0], elevation[0])
+        segments.append(centre + radius * _direction(azimuth, elevation))
         truth.append({"center": centre, "radius": np.asarray(radius)})
         types.append("radius")
     start = segments[0][0] + np.array([0.12, -0.08, 0.15])
@@ -73,6 +75,13 @@ def cable_demo(
     t = np.arange(len(positions)) / rate
     poses = pose_from_rotation_translation(np.broadcast_to(np.eye(3), (len(positions), 3, 3)), positions)
     return SyntheticDemo(Demonstration(t, keypoints, labels, "synthetic-cable"), truth, types, poses)
+
+
+def _direction(azimuth, elevation) -> Array:
+    """Unit vectors (..., 3) of azimuth and elevation angles [rad]."""
+    azimuth, elevation = np.asarray(azimuth), np.asarray(elevation)
+    return np.stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                     np.sin(elevation)], axis=-1)
 
 
 def rake_demo(
@@ -133,10 +142,20 @@ def rake_demo(
 
 
 def _free_path(start: Array, end: Array, count: int, rng: np.random.Generator) -> Array:
-    """A smooth curved approach from ``start`` to ``end`` [m] with a random sideways bow."""
+    """A hand wandering in 3-D from ``start`` to ``end`` [m]: no surface explains it.
+
+    A smooth approach plus, in each axis, two random sinusoids (several cm, 1-3 turns) that
+    vanish at both ends.
+    """
     s = np.linspace(0.0, 1.0, count)[:, None]
-    bow = rng.normal(scale=0.05, size=3)
-    return start + (end - start) * (3 * s**2 - 2 * s**3) + np.sin(np.pi * s) * bow
+    envelope = np.sin(np.pi * s)
+    wander = np.zeros((count, 3))
+    for _ in range(2):
+        amplitude = rng.uniform(0.02, 0.05, size=3)
+        frequency = rng.uniform(1.0, 3.0, size=3)
+        phase = rng.uniform(0, 2 * np.pi, size=3)
+        wander += amplitude * np.sin(2 * np.pi * frequency * s + phase)
+    return start + (end - start) * (3 * s**2 - 2 * s**3) + envelope * wander
 
 
 def _free_poses(end: Array, count: int, rng: np.random.Generator) -> Array:
