@@ -1,8 +1,10 @@
 """The CLI: exit codes, one-line errors naming file and field, nothing half-written."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -74,8 +76,9 @@ def test_bad_usage_exits_2(capsys):
 
 
 def test_module_entry_point_runs():
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
     result = subprocess.run([sys.executable, "-m", "contactlearn", "--help"], capture_output=True,
-                            text=True, check=False)
+                            text=True, check=False, env=env)
     assert result.returncode == 0 and "fit" in result.stdout and "replay" in result.stdout
 
 
@@ -88,7 +91,7 @@ def test_fit_writes_a_model_with_the_true_pivots(tmp_path, capsys, cable_csv):
     truth = cable_demo(seed=0).truth
     for mode, true in zip(data["modes"][1:], truth[1:], strict=True):
         assert np.linalg.norm(np.subtract(mode["constraint"]["params"]["center"], true["center"])) < 0.01
-    assert len(list((tmp_path / "fig").glob("*.png"))) == 1 + 2
+    assert len(list((tmp_path / "fig").glob("*.png"))) == 1 + 3  # segmentation + a 3-D figure per mode
 
 
 def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
@@ -99,5 +102,5 @@ def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
     assert rows[0] == "t,label" and len(rows) == 1 + 450
     labels = np.array([int(r.split(",")[1]) for r in rows[1:]])
     truth = cable_demo(seed=0).demo.labels
-    assert np.mean(labels == truth) > 0.95
+    assert np.mean(labels == truth) > 0.9  # the issue's agreement target
     assert (tmp_path / "s.png").stat().st_size > 10_000

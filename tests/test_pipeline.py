@@ -51,6 +51,7 @@ def test_errors():
         fit_task([demo], modes=3, constraints=["free", "radius", "radius"], known={0: {"radius": 1}})
     with pytest.raises(FitError, match="same keypoints"):
         fit_task([demo, rake_demo(seed=0).demo])
-    with pytest.raises(FitError, match=r"mode \d has \d+ frames .* expected at least 10"):
-        short = type(demo)(demo.t[:25], demo.keypoints[:25], None, "short")
-        fit_task([short], modes=3, constraints=["free", "radius", "radius"])
+    labels = np.repeat([0, 1, 2], [200, 245, 5])
+    short = type(demo)(demo.t, demo.keypoints, labels, "short-mode")
+    with pytest.raises(FitError, match=r"mode 2 has 5 frames \(short-mode: 5\), expected at least 10"):
+        fit_task([short], constraints=["free", "radius", "radius"], use_labels=True)

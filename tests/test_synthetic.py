@@ -21,3 +21,9 @@ def test_noise_is_seeded():
     a, b = cable_demo(seed=1).demo.keypoints, cable_demo(seed=1).demo.keypoints
     assert np.array_equal(a, b)
     assert not np.array_equal(a, cable_demo(seed=2).demo.keypoints)
+
+
+def test_cable_pivots_are_the_same_for_every_seed():
+    first, other = cable_demo(seed=0).truth, cable_demo(seed=5).truth
+    for a, b in zip(first[1:], other[1:], strict=True):
+        assert np.allclose(a["center"], b["center"]) and a["radius"] == b["radius"]

@@ -60,8 +60,11 @@ def cable_demo(
     centre = np.asarray(pivot, dtype=np.float64)
     segments, truth, types = [], [{}], ["free"]
     for k, radius in enumerate(radii):
-        azimuth = -np.pi / 2 + 0.6 * k + rng.uniform(-0.2, 0.2) + sweep * np.sin(2 * np.pi * s)
-        elevation = 0.5 + 0.4 * k + 0.5 * sweep * np.sin(4 * np.pi * s)
+        # Every seed starts each sweep at the same point (so the pivots are the same for all
+        # seeds and demos can be pooled); the patch swept differs with the seed.
+        stretch = rng.uniform(0.8, 1.2, size=2)
+        azimuth = -np.pi / 2 + 0.6 * k + stretch[0] * sweep * np.sin(2 * np.pi * s)
+        elevation = 0.5 + 0.4 * k + stretch[1] * 0.5 * sweep * np.sin(4 * np.pi * s)
         if k:  # the new pivot sits so that the current plug position is taut around it
             centre = segments[-1][-1] - radius * _direction(azimuth[0], elevation[0])
         segments.append(centre + radius * _direction(azimuth, elevation))
