@@ -23,8 +23,6 @@ from contactlearn.cli import main
 from contactlearn.geometry import pose_from_rotation_translation, wrench_object_to_tcp
 from contactlearn.model import TaskModel
 
-pytest.importorskip("contactlearn.monitor", reason="the contact monitor has not landed yet")
-
 # The object (a cable plug) held 16 cm below the TCP; the TCP circles slowly (1 cm radius).
 T_OBJECT_IN_TCP = pose_from_rotation_translation(np.diag([1.0, -1.0, -1.0]), [0.01, -0.02, 0.16])
 TCP_CENTER = np.array([0.3, 0.0, 0.36])
