@@ -58,3 +58,12 @@ def test_real_rake_keeps_most_frames(data_dir):
         result = poses_from_keypoints(demo.keypoints)
         assert result.deviation[result.kept].max() <= 0.003
         assert result.kept.mean() > 0.6, path.name
+
+
+def test_given_reference_fixes_the_object_frame():
+    _, keypoints = rigid_track(seed=3)
+    first = poses_from_keypoints(keypoints[:40])
+    second = poses_from_keypoints(keypoints[40:], reference=first.reference)
+    assert np.array_equal(second.reference, first.reference)
+    with pytest.raises(DemoFormatError, match=r"reference keypoints: expected shape \(4, 3\)"):
+        poses_from_keypoints(keypoints, reference=np.zeros((3, 3)))

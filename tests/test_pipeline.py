@@ -55,3 +55,11 @@ def test_errors():
     short = type(demo)(demo.t, demo.keypoints, labels, "short-mode")
     with pytest.raises(FitError, match=r"mode 2 has 5 frames \(short-mode: 5\), expected at least 10"):
         fit_task([short], constraints=["free", "radius", "radius"], use_labels=True)
+
+
+def test_rake_demos_share_one_object_frame_when_pooled():
+    """Each demo alone would pick its own reference frame; pooled, they must share one."""
+    demos = [rake_demo(seed=s, hinge=False).demo for s in (0, 1)]
+    result = learn_task(demos, constraints=["free", "line_on_plane"], use_labels=True)
+    assert np.array_equal(result.demos[0].poses.reference, result.demos[1].poses.reference)
+    assert result.fits[1].rms < 0.003  # one edge on one plane explains both demos

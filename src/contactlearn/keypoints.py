@@ -53,7 +53,11 @@ class KeypointPoses:
 
 
 def poses_from_keypoints(
-    keypoints: ArrayLike, *, max_deviation: float = 0.003, source: str = "keypoints"
+    keypoints: ArrayLike,
+    *,
+    max_deviation: float = 0.003,
+    reference: ArrayLike | None = None,
+    source: str = "keypoints",
 ) -> KeypointPoses:
     """Turn keypoint trajectories into object poses.
 
@@ -64,14 +68,13 @@ def poses_from_keypoints(
     max_deviation : float [m]
         A frame is dropped when one of its keypoints lies farther than this from the rigid fit
         (the authors used 3 mm).
+    reference : (K, 3) array_like [m], optional
+        Keypoints in the object frame to fit against. Give the same reference to every
+        demonstration of a task so that all their poses share one object frame. By default it
+        is the frame (among evenly spaced candidates) whose shape keeps the most frames, then
+        refined to the mean shape of the kept frames.
     source : str
         Named in error messages.
-
-    Returns
-    -------
-    KeypointPoses
-        The reference set is the frame (among evenly spaced candidates) whose shape keeps the
-        most frames, then refined to the mean shape of the kept frames.
     """
     keypoints = np.asarray(keypoints, dtype=np.float64)
     if keypoints.ndim != 3 or keypoints.shape[2] != 3 or keypoints.shape[1] == 0:
@@ -86,22 +89,38 @@ def poses_from_keypoints(
     if k == 2:
         msg = f"{source}: 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
         raise DemoFormatError(msg)
+    if reference is None:
+        reference = _choose_reference(keypoints, max_deviation, source)
+    reference = np.asarray(reference, dtype=np.float64)
+    if reference.shape != (k, 3):
+        msg = f"{source}: reference keypoints: expected shape ({k}, 3), got {reference.shape}"
+        raise DemoFormatError(msg)
+    poses, deviation = _fit(reference, keypoints)
+    kept = deviation <= max_deviation
+    _check_any_kept(kept, deviation, max_deviation, source)
+    return KeypointPoses(poses[kept], kept, reference, deviation, "pose")
+
+
+def _choose_reference(keypoints: NDArray[np.float64], max_deviation: float, source: str):
+    """The candidate frame that keeps most frames, refined to the kept frames' mean shape."""
     reference = _best_reference(keypoints, max_deviation)
     poses, deviation = _fit(reference, keypoints)
     kept = deviation <= max_deviation
+    _check_any_kept(kept, deviation, max_deviation, source)
+    refined = _centred(np.einsum(
+        "nji,nkj->nki", poses[kept, :3, :3], keypoints[kept] - poses[kept, None, :3, 3]
+    ).mean(axis=0))
+    _, refined_deviation = _fit(refined, keypoints)
+    if np.count_nonzero(refined_deviation <= max_deviation) >= np.count_nonzero(kept):
+        return refined
+    return reference
+
+
+def _check_any_kept(kept, deviation, max_deviation: float, source: str) -> None:
     if not kept.any():
         msg = (f"{source}: no frame fits a rigid pose within {max_deviation * 1e3:.1f} mm "
                f"(smallest deviation {deviation.min() * 1e3:.1f} mm)")
         raise DemoFormatError(msg)
-    # Refine: the mean shape of the kept frames, expressed in the object frame.
-    refined = _centred(np.einsum(
-        "nji,nkj->nki", poses[kept, :3, :3], keypoints[kept] - poses[kept, None, :3, 3]
-    ).mean(axis=0))
-    refined_poses, refined_dev = _fit(refined, keypoints)
-    if np.count_nonzero(refined_dev <= max_deviation) >= np.count_nonzero(kept):
-        reference, poses, deviation = refined, refined_poses, refined_dev
-        kept = deviation <= max_deviation
-    return KeypointPoses(poses[kept], kept, reference, deviation, "pose")
 
 
 def _centred(points: NDArray[np.float64]) -> NDArray[np.float64]:

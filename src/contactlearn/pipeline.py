@@ -115,8 +115,8 @@ def learn_task(
     types = None if constraints == "auto" else [get_constraint(name).type for name in constraints]
     n_modes = _mode_count(modes, types)
     known = dict(known or {})
-    poses = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, source=d.source) for d in demos]
-    pose_kind = _common_pose_kind(demos, poses)
+    poses = _poses_in_one_object_frame(demos, max_deviation)
+    pose_kind = poses[0].pose_kind
     results = _segment_all(demos, poses, n_modes, use_labels, random_state)
     count = results[0].segmentation.n_modes
     _check_known(known, count, types)
@@ -152,6 +152,16 @@ def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["aut
         msg = f"constraints: {len(types)} types given for {modes} modes"
         raise FitError(msg)
     return int(modes)
+
+
+def _poses_in_one_object_frame(demos: Sequence[Demonstration], max_deviation: float) -> list[KeypointPoses]:
+    """Poses of every demo against the first demo's reference keypoints: one object frame."""
+    first = poses_from_keypoints(demos[0].keypoints, max_deviation=max_deviation, source=demos[0].source)
+    _common_pose_kind(demos, [first])  # same keypoint count everywhere, or an error naming each
+    reference = first.reference if first.pose_kind == "pose" else None
+    rest = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, reference=reference,
+                                 source=d.source) for d in demos[1:]]
+    return [first, *rest]
 
 
 def _common_pose_kind(demos: Sequence[Demonstration], poses: Sequence[KeypointPoses]) -> str:
