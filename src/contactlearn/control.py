@@ -182,11 +182,14 @@ class TrajectoryFollower:
     demonstration (one mode ahead at most, then the last pose is held): the demonstration is
     the plan, and moving on is what ends an ambiguous contact (two cables pulling the same way
     at the hook point can only be told apart once the plug swings around the new pivot). The
-    distance leaves out the error along ``along`` (the desired force's direction, where the
-    admittance trades position for force by design: ``x = x_d - K^-1 F_d`` in free space).
+    distance leaves out the error along :attr:`along`, which the controller sets each step to
+    the direction of the admittance's force offset (``x = x_d - K^-1 F_d`` in free space: the
+    position it trades for force by design).
 
     Attributes
     ----------
+    along : (3,) ndarray or None
+        Unit direction in base left out of the distance (None: the full distance).
     mode : int
         The mode the targets were chosen for (-1 before the first).
     segment : int
@@ -205,14 +208,12 @@ class TrajectoryFollower:
         self.advance_timeout = _positive_scalar("advance_timeout", advance_timeout)
         self.mode = self.segment = -1
         self.index = 0
+        self.along: Array | None = None
         self._elapsed = 0.0
 
-    def target(
-        self, mode: int, position: Array, dt: float, along: Array | None = None
-    ) -> Array | None:
+    def target(self, mode: int, position: Array, dt: float) -> Array | None:
         """Object target pose (4, 4) in base for ``mode`` given the object position (3,) [m]
-        and optionally a unit direction (3,) in base to leave out of the distance; None for a
-        mode without a demonstrated trajectory."""
+        after ``dt`` [s]; None for a mode without a demonstrated trajectory."""
         if mode < 0 or len(self._positions[mode]) == 0:
             return None
         if mode != self.mode:
@@ -222,7 +223,7 @@ class TrajectoryFollower:
         self._elapsed += dt
         while self._has_next() and (
             self._elapsed > self.advance_timeout
-            or _distance(self._positions[self.segment][self.index], position, along)
+            or _distance(self._positions[self.segment][self.index], position, self.along)
             < self.advance_distance
         ):
             self._step()
@@ -405,7 +406,8 @@ class ConstraintAwareController:
     ) -> Array:
         """TCP target (4, 4) in base: the follower's object target (for a position-only model
         with the orientation the TCP started with), or the last target."""
-        object_target = self.follower.target(mode, T_object[:3, 3], dt, along)
+        self.follower.along = along
+        object_target = self.follower.target(mode, T_object[:3, 3], dt)
         if object_target is None:  # no demonstration for this mode: hold the last target
             return self._last_target
         target = object_target @ self._T_tcp_in_object
