@@ -734,6 +734,10 @@ def changepoint_labels(
     explained = np.zeros((len(grid), len(grid)))
     for dof_removed, ms in _segment_fits(poses, grid, pose_kind, keypoints):
         explained = np.maximum(explained, dof_removed * tolerance**2 / (tolerance**2 + ms))
+    # Judge a segment by its interior (one cell in from each end): a boundary off by less than a
+    # cell must not spoil a least-squares fit; the per-frame refinement places it exactly.
+    start, end = np.triu_indices(len(grid), k=3)
+    explained[start, end] = explained[start + 1, end - 1]
     moving = _segment_sums(evidence[:, None], grid)[..., 0]
     latest = _latest_starts(grid, n, min_frames, t, min_duration)
     too_short = grid[:, None] > latest[None, :]  # (start i, end j)
