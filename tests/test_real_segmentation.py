@@ -1,0 +1,60 @@
+"""Segmentation of the shared real demonstrations against the authors' stored labels.
+
+The labels only grade the result; the segmentation never sees them. Target (issue 2): the right
+number of modes and >= 90 % frame agreement on every file. The files that miss it are marked
+``xfail(strict=True)`` with the measured numbers, so that a fix shows up as an unexpected pass.
+Skips when the data are absent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from contactlearn.demo import Demonstration
+from contactlearn.keypoints import poses_from_keypoints
+from contactlearn.segmentation import segment
+
+FILES = {  # file: number of modes in the authors' notes (data README)
+    **{f"plug_{i}": 2 for i in (1, 2, 3)},
+    **{f"plug_less_{i}": 2 for i in (1, 2, 3)},
+    **{f"plug_threading_{i}": 3 for i in (1, 2)},
+    **{f"rake_{i}": 2 for i in (1, 2, 3, 4, 5)},
+    **{f"rake_take2_{i}": 2 for i in (1, 2, 3)},
+    **{f"rake_take2_hinge_{i}": 3 for i in (1, 2)},
+}
+
+SHORTFALLS = {
+    "plug_less_2": "88.7 % agreement: the stored contact is a resting plug, its start undetermined",
+    "plug_less_3": "86.6 % agreement: the stored contact is a resting plug, its start undetermined",
+    "plug_threading_2": "83.5 % agreement: frames 15-17 s lie on the second sphere (1 mm), "
+    "the labels put them on the first (its fit to the labels: 3.4 mm median)",
+    "rake_5": "3 modes: a 4 s lowering of the rake along a vertical plane counts as a contact",
+}
+
+
+def _load(data_dir, name):
+    demo = Demonstration.from_csv(data_dir / "demos" / f"{name}.csv")
+    kp = poses_from_keypoints(demo.keypoints)
+    return demo.t[kp.kept], kp, demo.labels[kp.kept]
+
+
+def _cases():
+    for name in FILES:
+        marks = [pytest.mark.xfail(strict=True, reason=SHORTFALLS[name])] if name in SHORTFALLS else []
+        yield pytest.param(name, marks=marks, id=name)
+
+
+@pytest.mark.parametrize("name", list(_cases()))
+def test_modes_and_agreement_meet_the_target(data_dir, name):
+    t, kp, reference = _load(data_dir, name)
+    seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)
+    assert seg.n_modes == FILES[name]
+    assert np.mean(seg.labels == reference) >= 0.90
+
+
+@pytest.mark.parametrize("name", list(FILES))
+def test_given_the_count_every_file_agrees_on_most_frames(data_dir, name):
+    t, kp, reference = _load(data_dir, name)
+    seg = segment(t, kp.poses, n_modes=FILES[name], pose_kind=kp.pose_kind, keypoints=kp.reference)
+    assert np.mean(seg.labels == reference) >= 0.83

@@ -1,0 +1,287 @@
+"""Segmentation: synthetic demonstrations with known segments, the DP's optimality, the paper's
+GMM, errors. Free space here wanders in 3-D and turns about changing axes, as a hand does, so
+that no constraint explains it."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.stats import norm
+from sklearn.base import clone
+
+from contactlearn.errors import FitError
+from contactlearn.geometry import pose_from_rotation_translation, poses_from_positions
+from contactlearn.keypoints import poses_from_keypoints
+from contactlearn.segmentation import (
+    GMMSegmenter,
+    Segmentation,
+    contiguous_labels,
+    motion_evidence,
+    projected_weights,
+    segment,
+)
+
+RATE = 25.0  # [Hz]
+NOISE = 0.001  # keypoint noise [m]
+RAKE_KEYPOINTS = np.array([[-0.05, 0.0, 0.0], [0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.25, 0.06]])
+
+
+# --- synthetic demonstrations -----------------------------------------------------------------
+
+
+def _wander(rng: np.random.Generator, count: int, amplitude: float, dims: int = 3) -> np.ndarray:
+    """Smooth random motion (sums of sines), fading out over the last fifth, (count, dims)."""
+    s = np.linspace(0.0, 1.0, count)[:, None]
+    out = np.zeros((count, dims))
+    for freq in (2.1, 3.9, 6.3):
+        phase = rng.uniform(0, 2 * np.pi, dims)
+        out += rng.normal(scale=amplitude, size=dims) * np.sin(2 * np.pi * freq * s + phase)
+    return out * np.minimum(1.0, (1.0 - s) / 0.2)
+
+
+def _free_positions(end, count, rng, offset) -> np.ndarray:
+    """A hand moving freely in 3-D from ``end + offset`` and arriving at ``end`` [m]."""
+    s = np.linspace(0.0, 1.0, count)[:, None]
+    approach = (end + offset) * (1 - s) + end * s
+    return approach + _wander(rng, count, 0.04)
+
+
+def _sphere_arc(centre, start, count, rng, sweep=0.3) -> np.ndarray:
+    """Positions on the sphere through ``start`` around ``centre``, sweeping a 2-D patch."""
+    radius = np.linalg.norm(start - centre)
+    v0 = (start - centre) / radius
+    e1 = np.cross(v0, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(v0, e1)
+    s = np.linspace(0.0, 1.0, count)
+    phase = rng.uniform(0, 2 * np.pi)
+    a = sweep * np.sin(2 * np.pi * s + phase) - sweep * np.sin(phase)
+    b = 0.7 * sweep * np.sin(2 * np.pi * 1.5 * s)
+    w = a[:, None] * e1 + b[:, None] * e2  # tangent rotation vector at v0
+    angle = np.linalg.norm(w, axis=1, keepdims=True)
+    axis = np.divide(w, angle, out=np.zeros_like(w), where=angle > 0)
+    direction = v0 * np.cos(angle) + axis * np.sin(angle)
+    return centre + radius * direction
+
+
+def cable_demo(n_spheres: int, seed: int, seconds: float = 8.0):
+    """A plug: free, then taut around one pivot, then (optionally) around a second one."""
+    rng = np.random.default_rng(seed)
+    count = int(seconds * RATE)
+    start, pivot = np.array([-0.2, -0.55, 0.05]), np.array([-0.31, -0.36, -0.04])
+    arcs = [_sphere_arc(pivot, start, count, rng)]
+    if n_spheres == 2:
+        end = arcs[0][-1]
+        centre = end + 0.14 * np.array([0.3, 0.8, -0.52]) / np.linalg.norm([0.3, 0.8, -0.52])
+        arcs.append(_sphere_arc(centre, end, count, rng))
+    inward = (pivot - start) / np.linalg.norm(pivot - start)  # slack cable: inside the sphere
+    free = _free_positions(start, count, rng, 0.1 * inward + np.array([0.04, 0.0, 0.06]))
+    positions = np.vstack([free, *arcs])
+    labels = np.repeat(np.arange(n_spheres + 1), count)
+    noisy = positions + rng.normal(scale=NOISE, size=positions.shape)
+    return np.arange(len(positions)) / RATE, poses_from_positions(noisy), labels
+
+
+def rake_demo(seed: int, seconds: float = 8.0, tilt_deg: float = 3.0):
+    """A rake: free in the air (turning about changing axes), then its head edge on a tilted
+    table, sliding and turning; keypoints with noise, poses by Kabsch."""
+    rng = np.random.default_rng(seed)
+    count = int(seconds * RATE)
+    table = Rotation.from_rotvec(np.radians(tilt_deg) * np.array([1.0, 0.5, 0.0]) / np.sqrt(1.25))
+    s = np.linspace(0.0, 1.0, count)
+    yaw = 0.5 * np.sin(2 * np.pi * s)
+    roll = 0.4 + 0.2 * np.sin(2 * np.pi * 1.5 * s)  # about the head edge (object x)
+    in_plane = np.column_stack([0.1 * np.sin(2 * np.pi * s), 0.2 * s, np.zeros(count)])
+    rotations = table * Rotation.from_euler("ZX", np.column_stack([yaw, roll]))  # intrinsic
+    contact = pose_from_rotation_translation(
+        rotations.as_matrix(), table.apply(in_plane) + np.array([-0.2, -0.5, 0.01])
+    )
+    turn = Rotation.from_rotvec(_wander(rng, count, 0.3)) * Rotation.from_matrix(contact[0, :3, :3])
+    above = np.array([0.08, -0.06, 0.12])  # comes down onto the table
+    free = pose_from_rotation_translation(
+        turn.as_matrix(), _free_positions(contact[0, :3, 3], count, rng, above)
+    )
+    poses = np.concatenate([free, contact])
+    keypoints = np.einsum("nij,kj->nki", poses[:, :3, :3], RAKE_KEYPOINTS) + poses[:, None, :3, 3]
+    keypoints += rng.normal(scale=NOISE, size=keypoints.shape)
+    kp = poses_from_keypoints(keypoints)
+    labels = np.repeat([0, 1], count)[kp.kept]
+    return np.arange(len(poses))[kp.kept] / RATE, kp.poses, labels, kp.reference
+
+
+# --- recovering known segments ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_free_then_two_sphere_arcs(seed):
+    """3 modes found; >= 93 % agreement: the slack plug's last ~0.5 s of approach lies within
+    the 3 mm tolerance of the sphere, so contact starts up to ~35 frames early (seed 1)."""
+    t, poses, truth = cable_demo(n_spheres=2, seed=seed)
+    seg = segment(t, poses, pose_kind="position")
+    assert seg.n_modes == 3
+    assert np.mean(seg.labels == truth) >= 0.93
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_free_then_one_sphere_arc(seed):
+    t, poses, truth = cable_demo(n_spheres=1, seed=seed)
+    seg = segment(t, poses, pose_kind="position")
+    assert seg.n_modes == 2
+    assert np.mean(seg.labels == truth) >= 0.95
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_free_then_line_on_plane(seed):
+    t, poses, truth, reference = rake_demo(seed)
+    segmenter = GMMSegmenter().fit(t, poses, pose_kind="pose", keypoints=reference)
+    assert segmenter.n_modes_ == 2
+    assert segmenter.constraint_types_ == ["free", "line_on_plane"]
+    assert np.mean(segmenter.labels_ == truth) >= 0.95
+
+
+def test_given_number_of_modes_is_kept_and_scored_alone():
+    t, poses, truth = cable_demo(n_spheres=2, seed=3)
+    seg = segment(t, poses, n_modes=3, pose_kind="position")
+    assert seg.n_modes == 3 and list(seg.scores) == [3]
+    assert np.mean(seg.labels == truth) >= 0.95
+
+
+def test_auto_scores_every_count_and_picks_the_least():
+    t, poses, _ = cable_demo(n_spheres=2, seed=0)
+    seg = segment(t, poses, pose_kind="position", max_modes=4)
+    assert sorted(seg.scores) == [1, 2, 3, 4]
+    assert seg.n_modes == min(seg.scores, key=seg.scores.get)
+
+
+# --- the result's shape: contiguity and order ---------------------------------------------------
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_labels_are_contiguous_and_in_time_order(refine):
+    t, poses, _ = cable_demo(n_spheres=2, seed=4)
+    seg = segment(t, poses, n_modes=3, pose_kind="position", refine=refine)
+    steps = np.diff(seg.labels)
+    assert seg.labels[0] == 0 and seg.labels[-1] == 2
+    assert set(np.unique(steps)) <= {0, 1}
+    np.testing.assert_array_equal(seg.boundaries(), np.flatnonzero(steps) + 1)
+    assert seg.weights.shape == (len(t), 3)
+    np.testing.assert_allclose(seg.weights.sum(axis=1), 1.0)
+
+
+def test_every_mode_lasts_at_least_min_duration():
+    t, poses, _ = cable_demo(n_spheres=2, seed=5)
+    seg = segment(t, poses, n_modes=4, pose_kind="position", min_duration=3.0)
+    edges = np.concatenate([[0], seg.boundaries(), [len(t)]])
+    assert all(t[b - 1] - t[a] >= 3.0 for a, b in zip(edges[:-1], edges[1:], strict=True))
+
+
+def test_boundaries():
+    seg = Segmentation(np.array([0, 0, 1, 1, 1, 2]), np.full((6, 3), 1 / 3), 3)
+    np.testing.assert_array_equal(seg.boundaries(), [2, 5])
+
+
+# --- the exact dynamic program ------------------------------------------------------------------
+
+
+def _brute_force(cost: np.ndarray, min_frames: int) -> float:
+    n, m = cost.shape
+    best = np.inf
+    for cuts in itertools.combinations(range(1, n), m - 1):
+        edges = (0, *cuts, n)
+        if min(b - a for a, b in itertools.pairwise(edges)) < min_frames:
+            continue
+        total = sum(cost[a:b, k].sum() for k, (a, b) in enumerate(itertools.pairwise(edges)))
+        best = min(best, total)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_contiguous_labels_is_the_exact_optimum(seed):
+    rng = np.random.default_rng(seed)
+    n, m, min_frames = 13, 3, 2
+    cost = rng.uniform(size=(n, m))
+    labels = contiguous_labels(cost, min_frames)
+    assert set(np.unique(np.diff(labels))) <= {0, 1} and labels[0] == 0 and labels[-1] == m - 1
+    assert cost[np.arange(n), labels].sum() == pytest.approx(_brute_force(cost, min_frames))
+
+
+def test_contiguous_labels_honours_min_duration_in_time():
+    t = np.concatenate([np.arange(5) * 0.1, 10 + np.arange(5) * 0.1])  # a gap of ~10 s
+    cost = np.column_stack([np.zeros(10), -np.ones(10)])  # mode 1 wants every frame
+    labels = contiguous_labels(cost, 1, t=t, min_duration=0.35)
+    np.testing.assert_array_equal(labels, [0, 0, 0, 0, 0, 1, 1, 1, 1, 1])  # 0.4 s >= 0.35 s
+
+
+def test_contiguous_labels_rejects_too_many_modes():
+    with pytest.raises(FitError, match="cannot hold 4 modes"):
+        contiguous_labels(np.zeros((7, 4)), 2)
+
+
+# --- the paper's GMM ------------------------------------------------------------------------------
+
+
+def test_projected_weights_are_the_time_marginal_responsibilities():
+    t, poses, _ = cable_demo(n_spheres=1, seed=0)
+    segmenter = GMMSegmenter(n_modes=2, refine=False).fit(t, poses, pose_kind="position")
+    gmm = segmenter.gmm_
+    tau = (t - t.mean()) / t.std()  # the standardized time feature
+    direct = gmm.weights_ * norm.pdf(tau[:, None], gmm.means_[:, 0], np.sqrt(gmm.covariances_[:, 0, 0]))
+    direct /= direct.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(projected_weights(gmm, tau), direct, atol=1e-9)
+    np.testing.assert_allclose(segmenter.weights_, direct[:, segmenter.order_], atol=1e-9)
+    assert np.all(np.diff(gmm.means_[segmenter.order_, 0]) > 0)  # modes in time order
+
+
+def test_paper_method_is_seeded():
+    t, poses, _ = cable_demo(n_spheres=2, seed=1)
+    a = segment(t, poses, n_modes=3, pose_kind="position", refine=False, random_state=7)
+    b = segment(t, poses, n_modes=3, pose_kind="position", refine=False, random_state=7)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    np.testing.assert_array_equal(a.weights, b.weights)
+
+
+def test_estimator_contract():
+    segmenter = GMMSegmenter(n_modes=3, tolerance=0.002)
+    assert clone(segmenter).get_params()["tolerance"] == 0.002
+    t, poses, _ = cable_demo(n_spheres=1, seed=2)
+    assert segmenter.fit(t, poses, pose_kind="position") is segmenter
+    assert segmenter.labels_.shape == (len(t),) and segmenter.n_modes_ == 3
+
+
+def test_motion_evidence_is_zero_at_rest_and_one_when_moving():
+    t = np.arange(100) / RATE
+    positions = np.zeros((100, 3))
+    positions[50:, 0] = 0.2 * (t[50:] - t[50])  # rests, then moves at 0.2 m/s
+    evidence = motion_evidence(t, poses_from_positions(positions), window=0.5, scale=0.01)
+    assert np.all(evidence[:40] == 0.0) and np.all(evidence[60:] == 1.0)
+
+
+# --- bad input ------------------------------------------------------------------------------------
+
+
+def test_bad_input_is_reported():
+    t, poses, _ = cable_demo(n_spheres=1, seed=0)
+    with pytest.raises(FitError, match="t: expected .* increasing"):
+        segment(t[::-1], poses, pose_kind="position")
+    with pytest.raises(FitError, match="expected 100 poses"):
+        segment(t[:100], poses, pose_kind="position")
+    with pytest.raises(FitError, match=r"shape \(N, 4, 4\)"):
+        segment(t, poses[:, :3], pose_kind="position")
+    with pytest.raises(FitError, match="pose_kind: expected 'position' or 'pose'"):
+        segment(t, poses, pose_kind="euler")
+    with pytest.raises(FitError, match="n_modes: expected 'auto' or a positive integer"):
+        segment(t, poses, n_modes=0, pose_kind="position")
+    with pytest.raises(FitError, match="cannot hold"):
+        segment(t[:15], poses[:15], n_modes=2, pose_kind="position")
+
+
+def test_plot_segmentation_writes_an_image(tmp_path):
+    from contactlearn.plots import plot_segmentation
+
+    t, poses, truth = cable_demo(n_spheres=1, seed=0)
+    seg = segment(t, poses, n_modes=2, pose_kind="position")
+    path = plot_segmentation(tmp_path / "seg.png", t, poses, seg, reference_labels=truth)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
