@@ -222,6 +222,17 @@ def test_ft_reading_in_free_space_is_zero_after_gravity_compensation():
     np.testing.assert_allclose(obs.wrench_tcp, 0.0, atol=1e-3)
 
 
+@pytest.mark.parametrize("task", ["cable", "rake"])
+def test_ft_reading_is_unbiased_while_moving_at_constant_speed(task):
+    env = make_env(task, **QUIET)
+    T = env.T_tcp_home.copy()
+    for _ in range(400):  # 0.1 m/s sideways and up, in free space
+        T[:3, 3] += np.array([0.1, 0.0, 0.1]) * env.model.opt.timestep / np.sqrt(2)
+        obs = env.step(T)
+    assert obs.truth.mode_index == 0
+    np.testing.assert_allclose(obs.wrench_tcp, 0.0, atol=0.01)
+
+
 def test_ft_noise_and_bias_are_seeded():
     bias = np.array([1.0, -2.0, 0.5, 0.01, 0.02, -0.03])
     env = make_env("cable", seed=4, ft_bias=bias)

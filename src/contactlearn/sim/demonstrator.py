@@ -180,7 +180,6 @@ def _play(
     """Step the hand through the strokes; true object poses, labels and times per frame."""
     every = round(1.0 / (camera.rate_hz * TIMESTEP))
     poses, labels, times = [], [], []
-    step = 0
     for stroke in strokes:
         if stroke.hooked is not None and isinstance(env, CableEnv):
             env.set_hooked(stroke.hooked)
@@ -189,8 +188,8 @@ def _play(
             target = stroke.pose((i + 1) / n_steps).copy()
             target[:3, 3] += tremor(env.t)
             obs = env.step_hand(target, hand)
-            step += 1
-            if step % every == 0:
+            step = round(obs.t / TIMESTEP)  # of the state observed
+            if step > 0 and step % every == 0:
                 poses.append(obs.T_object_in_base)
                 labels.append(obs.truth.mode_index)
                 times.append(obs.t)

@@ -203,8 +203,11 @@ class SimEnv(ABC):
 
     def observe(self) -> Observation:
         """The current :class:`Observation` (draws new sensor noise)."""
+        return self._observation(self.t)
+
+    def _observation(self, t: float) -> Observation:
         return Observation(
-            t=self.t,
+            t=t,
             T_tcp_in_base=self._body_pose(self._tcp),
             wrench_tcp=self._wrench_tcp(),
             T_object_in_base=self._body_pose(self._object),
@@ -222,11 +225,16 @@ class SimEnv(ABC):
     # --- internals ---------------------------------------------------------------------------
 
     def _advance(self) -> Observation:
-        """One physics step, then positions, contacts and sensors brought up to the new time
-        (``mj_step`` leaves them at the step's start)."""
+        """One physics step; observed is the state it started from, with the forces the new
+        target and hand caused in it.
+
+        ``mj_step`` leaves positions, contacts and sensors at the step's start, consistent with
+        each other and with the accelerations it integrated. (A fresh ``mj_forward`` at the
+        step's end would read the weld as braking the flange, since a mocap body has no
+        velocity: a wrench bias of m a, 0.3 N at 5 cm/s for the rake.)
+        """
         self.mujoco.mj_step(self.model, self.data)
-        self.mujoco.mj_forward(self.model, self.data)
-        return self.observe()
+        return self._observation(self.t - self.model.opt.timestep)
 
     def _reset_task(self) -> None:  # noqa: B027 (optional hook, empty by default)
         """Hook for task state (hooked cable, ...) at reset, after positions are computed."""
