@@ -131,3 +131,306 @@ def _shade_modes(replay: Replay, axes: tuple, colours: dict[str, str]) -> None:
     seen = [name for name in colours if name in set(replay.mode.tolist())]
     handles = [Patch(color=colours[name], alpha=0.3, label=f"mode: {name}") for name in seen]
     axes[0].figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize="small")
+
+
+# --- constraint fits (contactlearn fit --plot) ------------------------------------------------
+
+
+def plot_constraint_fit(ax_or_path: Any, poses: Any, fit: Any, *, title: str | None = None) -> None:
+    """Draw one mode's frames in 3-D with its fitted geometry.
+
+    The object origin's path (inliers dark, rejected frames grey); ``radius``: the centre and the
+    patch of the sphere the frames cover; ``point``: the centre and the point's path;
+    ``line_on_plane``: a patch of the plane and the paths of the edge points p0, p1; ``hinge``:
+    the axis c0-c1 and the paths of p0, p1. Axes are equal [m], base frame.
+
+    Parameters
+    ----------
+    ax_or_path : a matplotlib 3-D Axes to draw into, or an image path (PNG by suffix), written via
+        a temp file in the same folder and renamed
+    poses : (N, 4, 4) object in base frame [m], the frames the fit was made on
+    fit : contactlearn.constraints.fit.ConstraintFit
+    title : default: the type and its rms
+    """
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    poses = np.asarray(poses, dtype=np.float64)
+    if isinstance(ax_or_path, (str, os.PathLike)):
+        fig = Figure(figsize=(6.5, 5.5), layout="constrained")
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig, ax = None, ax_or_path
+    origin = poses[:, :3, 3]
+    inliers = np.asarray(fit.inliers, dtype=bool) if len(fit.inliers) == len(poses) else None
+    if inliers is None:
+        ax.plot(*origin.T, ".", ms=2, color="k", label="frames")
+    else:
+        ax.plot(*origin[inliers].T, ".", ms=2, color="k", label="frames")
+        if (~inliers).any():
+            ax.plot(*origin[~inliers].T, "x", ms=3, color="0.6", label="rejected")
+    drawn = _draw_geometry(ax, poses, fit)
+    _equal_axes(ax, np.vstack([origin, drawn]))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize="small")
+    rms = "" if fit.type == "free" else f", rms {fit.rms * 1e3:.2f} mm"
+    ax.set_title(title or f"{fit.type}{rms}")
+    if fig is not None:
+        _save_figure(fig, Path(ax_or_path))
+
+
+def _draw_geometry(ax: Any, poses: Any, fit: Any) -> Any:
+    """Draw the fitted geometry; return the points (M, 3) the axes must show."""
+    import numpy as np
+
+    params = fit.params
+    if fit.type == "radius":
+        center, radius = params["center"], float(params["radius"])
+        directions = poses[:, :3, 3] - center
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        mean = directions.mean(axis=0)
+        mean /= np.linalg.norm(mean)
+        spread = np.arccos(np.clip(directions @ mean, -1, 1)).max() * 1.3 + 0.02
+        u, v = _orthonormal(mean)
+        polar, azimuth = np.meshgrid(np.linspace(0, spread, 8), np.linspace(0, 2 * np.pi, 25))
+        patch = (np.cos(polar)[..., None] * mean + np.sin(polar)[..., None]
+                 * (np.cos(azimuth)[..., None] * u + np.sin(azimuth)[..., None] * v))  # fmt: skip
+        surface = center + radius * patch
+        ax.plot_wireframe(*np.moveaxis(surface, -1, 0), color="C0", lw=0.4, alpha=0.6)
+        ax.plot(*center[:, None], "o", color="C3", label=f"centre, r = {radius:.3f} m")
+        return center[None]
+    elif fit.type == "point":
+        track = np.einsum("nij,j->ni", poses[:, :3, :3], params["point"]) + poses[:, :3, 3]
+        ax.plot(*track.T, "-", color="C1", lw=0.8, label="point (object)")
+        ax.plot(*params["center"][:, None], "o", color="C3", label="centre (base)")
+        return track
+    elif fit.type == "line_on_plane":
+        tracks = [np.einsum("nij,j->ni", poses[:, :3, :3], params[k]) + poses[:, :3, 3]
+                  for k in ("p0", "p1")]  # fmt: skip
+        points = np.vstack(tracks)
+        normal, offset = params["normal"], float(params["offset"])
+        u, v = _orthonormal(normal)
+        mean = points.mean(axis=0)
+        mean = mean - (normal @ mean - offset) * normal
+        half = 0.5 * np.ptp(points @ np.column_stack([u, v]), axis=0).max() + 0.01
+        a, b = np.meshgrid(np.linspace(-half, half, 2), np.linspace(-half, half, 2))
+        plane = mean + a[..., None] * u + b[..., None] * v
+        ax.plot_surface(*np.moveaxis(plane, -1, 0), color="C0", alpha=0.25)
+        for k, track in enumerate(tracks):
+            ax.plot(*track.T, "-", color=f"C{k + 1}", lw=0.8, label=f"edge point p{k}")
+        return points
+    elif fit.type == "hinge":
+        tracks = []
+        for k in (0, 1):
+            tracks.append(np.einsum("nij,j->ni", poses[:, :3, :3], params[f"p{k}"]) + poses[:, :3, 3])
+            ax.plot(*tracks[-1].T, "-", color=f"C{k + 1}", lw=0.8, label=f"hinge point p{k}")
+        c0, c1 = params["c0"], params["c1"]
+        axis = np.vstack([c0 - 0.5 * (c1 - c0), c1 + 0.5 * (c1 - c0)])
+        ax.plot(*axis.T, "-", color="C3", lw=2, label="hinge axis c0-c1")
+        return np.vstack([axis, *tracks])
+    return np.zeros((0, 3))
+
+
+def _orthonormal(n: Any) -> tuple[Any, Any]:
+    """Two unit vectors completing ``n`` to an orthonormal basis."""
+    import numpy as np
+
+    helper = np.eye(3)[np.argmin(np.abs(n))]
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _equal_axes(ax: Any, points: Any) -> None:
+    import numpy as np
+
+    centre = (points.max(axis=0) + points.min(axis=0)) / 2
+    half = max(np.ptp(points, axis=0).max() / 2, 0.01)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+
+
+def _save_figure(fig: Any, path: Path) -> None:
+    """Write via a temp file in the same folder, then rename."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# --- closed loop in simulation (contactlearn demo) -------------------------------------------
+
+
+def _shade_true_modes(ax, t, modes, colours) -> None:
+    """Shade the time axis by mode: one translucent band per contiguous run."""
+    import numpy as np
+
+    starts = np.flatnonzero(np.diff(modes)) + 1
+    bounds = [0, *starts, len(t) - 1]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        ax.axvspan(t[a], t[b], color=colours(int(modes[a]) % 10), alpha=0.12, lw=0)
+
+
+def _mark_perturbations(ax, perturbations, *, label: bool) -> None:
+    for p in perturbations:
+        ax.axvspan(p.start, p.end, facecolor="none", edgecolor="0.2", hatch="//", lw=0.6)
+        if label:
+            ax.annotate(p.kind, (p.start, 0.0), xycoords=("data", "axes fraction"),
+                        xytext=(2, 3), textcoords="offset points", fontsize=8)
+
+
+def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: str) -> Path:
+    """Forces, residuals and modes over time of one closed-loop episode.
+
+    Ground-truth modes are shaded in every panel, perturbations hatched and named, the
+    monitor's free-space force threshold dashed.
+
+    Parameters
+    ----------
+    path : output PNG
+    log : contactlearn.sim.episode.EpisodeLog
+    model : contactlearn.model.TaskModel the monitor ran on
+    title : figure title
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    colours = plt.get_cmap("tab10")
+    t = log.t
+    fig, (ax_f, ax_r, ax_m) = plt.subplots(
+        3, 1, sharex=True, figsize=(10, 7.5), height_ratios=[3, 3, 1.4]
+    )
+    force = log.wrench[:, :3]
+    for axis, name in enumerate("xyz"):
+        ax_f.plot(t, force[:, axis], lw=0.6, label=f"$F_{name}$")
+    ax_f.plot(t, np.linalg.norm(force, axis=1), color="k", lw=0.9, label="|F|")
+    ax_f.axhline(model.monitor["force_threshold"], color="k", ls="--", lw=0.7,
+                 label="free-space threshold")
+    ax_f.set_ylabel("force at object [N]\n(base axes)")
+    ax_f.legend(loc="upper left", ncol=5, fontsize=8)
+    mode_names = model.mode_names
+    for index, mode in enumerate(model.modes):
+        if mode.constraint_type != "free":
+            ax_r.plot(t, log.residuals[:, index], color=colours(index % 10), lw=0.8,
+                      label=f"residual {mode.name}")
+    ax_r.set_ylabel("residual $\\|F - J^+ J F\\|$ [N]")
+    ax_r.legend(loc="upper left", fontsize=8)
+    ax_m.step(t, log.true_mode, where="post", color="k", lw=1.6, label="true")
+    ax_m.step(t, log.mode, where="post", color="tab:red", lw=0.9, ls="--", label="monitor")
+    ax_m.set_yticks(range(len(mode_names)), mode_names, fontsize=8)
+    ax_m.set_ylim(-0.5, len(mode_names) - 0.5)
+    ax_m.legend(loc="lower right", fontsize=8, ncol=2)
+    ax_m.set_xlabel("t [s]")
+    for ax in (ax_f, ax_r, ax_m):
+        _shade_true_modes(ax, t, log.true_mode, colours)
+        _mark_perturbations(ax, log.perturbations, label=ax is ax_f)
+    ax_f.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_geometry_vs_truth(path: str | os.PathLike[str], frames: list[Any], model: Any,
+                           truth: list[dict[str, Any]], *, title: str) -> Path:
+    """The demonstrated frames of each mode with the fitted geometry against the true one, 3-D.
+
+    Parameters
+    ----------
+    path : output PNG
+    frames : per model mode, (N_i, 4, 4) object in base [m] of its demonstrated frames
+    model : contactlearn.model.TaskModel
+    truth : per mode in time order, the true constraint as ``{"type": ..., **params}`` in the
+        parameter layout of the constraint types (``radius``: center, radius; ``line_on_plane``:
+        normal, offset; ``hinge``: c0, c1), or ``{"type": "free"}``
+    title : figure title
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    colours = plt.get_cmap("tab10")
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(projection="3d")
+    for index, (mode, poses) in enumerate(zip(model.modes, frames, strict=True)):
+        p = np.asarray(poses)[:, :3, 3]
+        ax.scatter(*p.T, s=3, color=colours(index % 10), alpha=0.6, label=f"demo: {mode.name}")
+        centre = p.mean(axis=0)
+        _draw_constraint(ax, {"type": mode.constraint_type, **mode.params}, centre,
+                         colour=colours(index % 10), style="-", label=f"fitted {mode.name}")
+        if index < len(truth):
+            _draw_constraint(ax, truth[index], centre, colour="k", style=":",
+                             label=f"true {truth[index]['type']}" if truth[index]["type"] != "free"
+                             else None)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    _equal_3d(ax)
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _draw_constraint(ax, constraint: dict[str, Any], near, *, colour, style: str, label) -> None:
+    """Sphere cap (radius), plane patch (line_on_plane) or hinge axis (hinge) near ``near``."""
+    import numpy as np
+
+    kind = constraint["type"]
+    if kind == "radius":
+        c, r = np.asarray(constraint["center"]), float(constraint["radius"])
+        ax.scatter(*c, marker="x" if style == "-" else "+", s=60, color=colour)
+        u = (np.asarray(near) - c) / max(np.linalg.norm(np.asarray(near) - c), 1e-9)
+        for circle in _great_circles(c, r, u):
+            ax.plot(*circle.T, color=colour, ls=style, lw=0.9, label=label)
+            label = None
+    elif kind == "line_on_plane":
+        n, d = np.asarray(constraint["normal"]), float(constraint["offset"])
+        corners = _plane_patch(n, d, near, half=0.12)
+        ax.plot(*corners.T, color=colour, ls=style, lw=1.0, label=label)
+    elif kind == "hinge":
+        axis = np.vstack([constraint["c0"], constraint["c1"]])
+        ax.plot(*axis.T, color=colour, ls=style, lw=2.0, marker="o", ms=3, label=label)
+
+
+def _great_circles(c, r, u, span: float = 0.9):
+    """Two arcs (each (60, 3)) of the sphere (c, r) through the point c + r u, ``span`` rad long."""
+    import numpy as np
+
+    s = np.linspace(-span, span, 60)[:, None]
+    return [c + r * (np.cos(s) * u + np.sin(s) * w) for w in _orthonormal(u)]
+
+
+def _plane_patch(n, d, near, *, half: float):
+    """Closed outline (5, 3) of a square patch of the plane n.x = d centred under ``near``."""
+    import numpy as np
+
+    n = n / np.linalg.norm(n)
+    centre = near - (n @ near - d) * n
+    a, b = _orthonormal(n)
+    corners = [centre + half * (sa * a + sb * b) for sa, sb in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    return np.vstack([*corners, corners[0]])
+
+
+def _equal_3d(ax) -> None:
+    import numpy as np
+
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    centre, radius = limits.mean(axis=1), (limits[:, 1] - limits[:, 0]).max() / 2
+    ax.set_xlim3d(centre[0] - radius, centre[0] + radius)
+    ax.set_ylim3d(centre[1] - radius, centre[1] + radius)
+    ax.set_zlim3d(centre[2] - radius, centre[2] + radius)
+
+
+def _save(fig, path: str | os.PathLike[str]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save_figure(fig, path)
+    _pyplot().close(fig)
+    return path
