@@ -47,9 +47,15 @@ def run_admittance(controller, start, target, wrench, dt, steps):
 # --- admittance ------------------------------------------------------------------------------
 
 
+def overdamped_step(amplitude, omega, zeta, t):
+    root = math.sqrt(zeta**2 - 1.0)
+    r1, r2 = omega * (-zeta + root), omega * (-zeta - root)
+    return amplitude * (1.0 - (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r2 - r1))
+
+
 @pytest.mark.parametrize("dt", [0.001, 0.002, 0.004])
 def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
-    adm = AdmittanceController()
+    adm = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
     start = g.pose_from_rotation_translation(Rotation.from_rotvec([0.3, 0, 0.5]).as_matrix(),
                                              [0.1, 0.2, 0.3])
     offset = np.array([0.05, 0.0, 0.0])  # along the TCP's own x axis
@@ -63,10 +69,19 @@ def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
     assert np.allclose(local[:, 1:], 0.0, atol=1e-12)
 
 
+def test_default_admittance_is_overdamped_with_the_analytic_response():
+    target = g.pose_from_rotation_translation(np.eye(3), [0.0, 0.0, 0.03])
+    z = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 1500)
+    t = 0.002 * np.arange(1, 1501)
+    expected = overdamped_step(0.03, math.sqrt(550.0 / 10.0), 2.0, t)  # z: K = 550, M = 10
+    assert np.allclose(z[:, 2, 3], expected, atol=1e-9)
+    assert np.all(np.diff(z[:, 2, 3]) >= 0)  # no overshoot
+
+
 def test_admittance_underdamped_and_force_responses():
     zeta, K, M = 0.2, 250.0, 5.0
     D = 2 * zeta * math.sqrt(K * M)
-    adm = AdmittanceController(damping=[D, D, D, 1.0, 1.0, 1.0])
+    adm = AdmittanceController(mass=[M, M, M, 0.05, 0.05, 0.05], damping=[D, D, D, 1, 1, 1])
     target = g.pose_from_rotation_translation(np.eye(3), [0.02, 0.0, 0.0])
     x = run_admittance(adm, np.eye(4), target, np.zeros(6), 0.002, 500)[:, 0, 3]
     t = 0.002 * np.arange(1, 501)
@@ -76,8 +91,9 @@ def test_admittance_underdamped_and_force_responses():
     analytic = 0.02 * (1 - decay * (np.cos(wd * t) + zeta * w / wd * np.sin(wd * t)))
     assert np.allclose(x, analytic, atol=1e-9)
     # An external push of 5 N along y gives way by F/K = 2 cm, critically damped.
-    y = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0],
-                       0.002, 1000)[:, 1, 3]
+    critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
+    y = run_admittance(critical, np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0], 0.002,
+                       1000)[:, 1, 3]
     assert np.allclose(y, critically_damped_step(5.0 / 250.0, w, 0.002 * np.arange(1, 1001)),
                        atol=1e-9)
 
@@ -85,7 +101,8 @@ def test_admittance_underdamped_and_force_responses():
 def test_admittance_rotation_follows_analytic_response_for_small_angles():
     target = g.pose_from_rotation_translation(Rotation.from_rotvec([0, 0, 0.01]).as_matrix(),
                                               np.zeros(3))
-    poses = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 300)
+    critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
+    poses = run_admittance(critical, np.eye(4), target, np.zeros(6), 0.002, 300)
     angle = Rotation.from_matrix(poses[:, :3, :3]).as_rotvec()[:, 2]
     t = 0.002 * np.arange(1, 301)
     assert np.allclose(angle, critically_damped_step(0.01, math.sqrt(20 / 0.05), t), atol=1e-7)
@@ -93,8 +110,7 @@ def test_admittance_rotation_follows_analytic_response_for_small_angles():
 
 def test_admittance_desired_wrench_offsets_the_equilibrium():
     F_d = np.array([0.0, 0.0, -11.0, 0.0, 0.0, 0.0])
-    z = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), np.zeros(6), 0.002, 2000)
-    adm = AdmittanceController()
+    adm = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
     adm.reset(np.eye(4))
     for _ in range(2000):
         z = adm.step(np.eye(4), np.zeros(6), 0.002, F_d)

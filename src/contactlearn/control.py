@@ -64,7 +64,11 @@ class AdmittanceController:
     mass : (6,) [kg x3, kg m^2 x3]
         M, the virtual inertia.
     damping : (6,) [N s/m x3, N m s/rad x3], optional
-        D; None: critical damping ``2 sqrt(K M)``.
+        D; None: ``2 damping_ratio sqrt(K M)``.
+    damping_ratio : float
+        zeta for the default D. 2 (overdamped) by default: in contact the environment stiffens
+        the loop, and damping that is critical for the free-space K leaves it underdamped —
+        with a robot's lag, a limit cycle (seen in the MuJoCo rake scene at zeta = 1).
     velocity_limit : (6,) [m/s x3, rad/s x3]
         Never exceeded by the commanded twist, whatever the input.
     max_dt : float
@@ -84,15 +88,17 @@ class AdmittanceController:
         self,
         *,
         stiffness: ArrayLike = PAPER_STIFFNESS,
-        mass: ArrayLike = (5.0, 5.0, 5.0, 0.05, 0.05, 0.05),
+        mass: ArrayLike = (10.0, 10.0, 10.0, 0.5, 0.5, 0.5),
         damping: ArrayLike | None = None,
+        damping_ratio: float = 2.0,
         velocity_limit: ArrayLike = (0.25, 0.25, 0.25, 1.0, 1.0, 1.0),
         max_dt: float = 0.05,
     ) -> None:
         self.stiffness = _positive_vector("stiffness", stiffness)
         self.mass = _positive_vector("mass", mass)
         self.damping = (
-            2.0 * np.sqrt(self.stiffness * self.mass)
+            2.0 * _positive_scalar("damping_ratio", damping_ratio)
+            * np.sqrt(self.stiffness * self.mass)
             if damping is None
             else _positive_vector("damping", damping, allow_zero=True)
         )
