@@ -204,3 +204,13 @@ def test_cli_replays_the_shared_bag(tmp_path: Path, files: dict[str, Path]) -> N
     assert len(rows) == 1774
     late = [row["mode"] for row in rows if float(row["t"]) > 3.3]
     assert set(late) == {"free_space"}  # the sensor reads ~0.4 N there, below the 6 N threshold
+
+
+@pytest.mark.parametrize(
+    "extra", [("--window", "0"), ("--force-threshold", "-1"), ("--force-threshold", "nan")]
+)
+def test_cli_bad_monitor_settings_are_usage_errors(files: dict[str, Path], capsys, extra) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(replay_args(files, *extra))
+    assert stop.value.code == 2 and "expected a" in capsys.readouterr().err
+    assert not files["out"].exists()

@@ -161,9 +161,25 @@ def _add_replay(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--base-frame", default="base", metavar="F")
     p.add_argument("--tcp-frame", default="tool0_controller", metavar="F")
     p.add_argument("--sensor-frame", metavar="F", help="tf frame of the F/T sensor if not the TCP")
-    p.add_argument("--force-threshold", type=float, metavar="N", help="default: the model's")
-    p.add_argument("--window", type=int, metavar="SAMPLES", help="default: the model's")
+    p.add_argument("--force-threshold", type=_positive_number, metavar="N", help="default: the model's")
+    p.add_argument("--window", type=_positive_count, metavar="SAMPLES", help="default: the model's")
     p.set_defaults(run=_run_replay)
+
+
+def _positive_number(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value < float("inf"):
+        msg = f"expected a positive number, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def _positive_count(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        msg = f"expected an integer >= 1, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
 
 
 def _run_replay(args: argparse.Namespace) -> None:
