@@ -359,21 +359,26 @@ def _constraint_basis(model: _Model, theta: Array) -> Array:
 
 
 @cache
-def _normal_equations(cls: type[Constraint]) -> ca.Function:
-    """(theta, pose, w) -> (w |h|^2, w J^T h, w J^T J) for one frame, J = dh/dtheta."""
+def _normal_equations(cls: type[Constraint], exact: bool) -> ca.Function:
+    """(theta, pose, w) -> (w |h|^2, w J^T h, w M) for one frame, J = dh/dtheta.
+
+    ``M = J^T J`` (Gauss-Newton), or with ``exact`` half the exact Hessian of |h|^2,
+    ``J^T J + sum_j h_j d2h_j/dtheta2``.
+    """
     theta = ca.SX.sym("theta", cls.n_params())
     pose = ca.SX.sym("pose", 12)
     weight = ca.SX.sym("weight")
     h = cls.residual_function()(theta, pose)
     J = ca.jacobian(h, theta)
-    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * (J.T @ J)]
+    curvature = ca.hessian(ca.sumsqr(h), theta)[0] / 2 if exact else J.T @ J
+    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * curvature]
     return ca.Function(f"normal_{cls.type}", [theta, pose, weight], terms)
 
 
 @lru_cache(maxsize=32)
-def _normal_map(cls: type[Constraint], n: int) -> ca.Function:
+def _normal_map(cls: type[Constraint], n: int, exact: bool = False) -> ca.Function:
     """:func:`_normal_equations` summed over n frames inside CasADi (map with reduction)."""
-    return _normal_equations(cls).map(n, [True, False, False], [True, True, True])
+    return _normal_equations(cls, exact).map(n, [True, False, False], [True, True, True])
 
 
 def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
@@ -410,7 +415,7 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
             step = 0.5 * step
         else:
             break
-        done = current - new[0] <= 1e-12 * max(current, 1e-30)
+        done = current - new[0] <= 1e-10 * current or np.max(np.abs(step)) < 1e-9
         theta, (current, g, H, eq, A) = trial, new
         if done:
             break
@@ -474,7 +479,7 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
         theta, stats = _polish(model, theta, columns, inliers.astype(float), scale, stats)
         norms = _norms(cls, theta, columns)
         new = norms <= cutoff * _robust_scale(norms[inliers], cls.n_rows)
-        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+        if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
         inliers = new
     return theta, inliers, stats
@@ -487,10 +492,15 @@ def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cu
         theta = _gauss_newton(model, theta, columns, inliers.astype(float))
         norms = _norms(model.cls, theta, columns)
         new = norms <= cutoff * _robust_scale(norms[inliers], model.cls.n_rows)
-        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+        if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
         inliers = new
     return theta, inliers, norms
+
+
+def _settled(new: Array, old: Array) -> bool:
+    """Whether an inlier set is stable: at most 0.2 % of the frames (or none) changed."""
+    return int(np.sum(new != old)) <= 0.002 * len(new)
 
 
 def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
@@ -506,8 +516,9 @@ def _solver(model: _Model) -> ca.Function:
     """The IPOPT subproblem at theta_k (built once per type and known names; see the docstring).
 
     ``sum_t w_t |h_t(theta_k + d)|^2`` enters through its exact value ``c``, gradient ``2 b``
-    and Gauss-Newton Hessian ``2 A`` at theta_k, summed over all frames beforehand by the
-    mapped, reduced :func:`_normal_equations`; the slack rows and the equality rows are exact.
+    and Hessian ``2 A`` at theta_k (its second-order expansion), summed over all frames
+    beforehand by the mapped, reduced :func:`_normal_equations`; the slack rows and the
+    equality rows are exact. Repeated from the new theta (SQP), this is Newton's method.
     """
     cls = model.cls
     n_free, n_theta = len(model.free_index), cls.n_params()
@@ -544,7 +555,7 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
     the active set exceeds the slack."""
     cls, free = model.cls, model.free_index
     solver = _solver(model)
-    normal = _normal_map(cls, columns.shape[1])
+    normal = _normal_map(cls, columns.shape[1], exact=True)
     slots = cls.n_rows * ACTIVE_SLOTS
     lbg = np.concatenate([np.full(slots, -np.inf), np.zeros(slots + model.n_eq)])
     ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
@@ -600,12 +611,10 @@ def _block_length(series: Array) -> int:
         return 1
     spectrum = np.fft.rfft(x, 2 * n)
     acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
-    acf = acf / acf[0]
-    tau = 1.0
-    for window in range(1, n):
-        tau = 1.0 + 2.0 * acf[1 : window + 1].sum()
-        if window >= 5.0 * tau:
-            break
+    taus = 1.0 + 2.0 * np.cumsum(acf[1:] / acf[0])  # tau(window) for window = 1 .. n-1
+    windows = np.arange(1, n)
+    stop = np.flatnonzero(windows >= 5.0 * taus)
+    tau = taus[stop[0]] if len(stop) else taus[-1]
     return int(np.clip(np.ceil(tau), 1, max(1, n // 4)))
 
 
@@ -661,8 +670,9 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     blocks = {g: _block_length(norms[groups == g]) for g in np.unique(groups)}
     rng = np.random.default_rng(random_state)
     weights = np.stack([_bootstrap_weights(groups, blocks, rng) for _ in range(BOOTSTRAP_REPLICATES)])
-    H = np.einsum("bn,nmi,nmj->bij", weights, Jz, Jz)
-    g = np.einsum("bn,nmi,nm->bi", weights, Jz, h)
+    k = Jz.shape[2]
+    H = (weights @ np.einsum("nmi,nmj->nij", Jz, Jz).reshape(len(h), k * k)).reshape(-1, k, k)
+    g = weights @ np.einsum("nmi,nm->ni", Jz, h)
     steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
     c_boot = np.atleast_2d(np.cov(steps.T))
     total = c_boot + c_sys
