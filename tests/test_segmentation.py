@@ -285,3 +285,12 @@ def test_plot_segmentation_writes_an_image(tmp_path):
     seg = segment(t, poses, n_modes=2, pose_kind="position")
     path = plot_segmentation(tmp_path / "seg.png", t, poses, seg, reference_labels=truth)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_closed_form_smallest_eigenvalue_matches_lapack():
+    from contactlearn.segmentation import _smallest_eigenvalue
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(500, 3, 3))
+    A = np.concatenate([X @ X.transpose(0, 2, 1), [np.diag([1e-6, 1.0, 2.0]), 2.0 * np.eye(3)]])
+    np.testing.assert_allclose(_smallest_eigenvalue(A), np.linalg.eigvalsh(A)[:, 0], atol=1e-12)

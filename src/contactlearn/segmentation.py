@@ -824,10 +824,25 @@ def _plane_pair_ms(tracks: Array, grid: Labels) -> Array:
                 + scatters[j]
                 - n2[:, None, None] * (mean[:, :, None] * mean[:, None, :])
             )
-            flattest = np.minimum(flattest, np.linalg.eigvalsh(scatter)[:, 0] / n2)
+            flattest = np.minimum(flattest, _smallest_eigenvalue(scatter) / n2)
     out = np.full((len(grid), len(grid)), np.inf)
     out[start, end] = flattest
     return out
+
+
+def _smallest_eigenvalue(A: Array) -> Array:
+    """Smallest eigenvalue of symmetric 3x3 matrices (..., 3, 3), in closed form (Smith 1961);
+    many times faster than a batched LAPACK call on thousands of tiny matrices."""
+    q = np.trace(A, axis1=-2, axis2=-1) / 3.0
+    off = A[..., 0, 1] ** 2 + A[..., 0, 2] ** 2 + A[..., 1, 2] ** 2
+    diag = (A[..., 0, 0] - q) ** 2 + (A[..., 1, 1] - q) ** 2 + (A[..., 2, 2] - q) ** 2
+    p = np.sqrt((diag + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b00, b11, b22 = ((A[..., i, i] - q) / safe for i in range(3))
+    b01, b02, b12 = (A[..., 0, 1] / safe, A[..., 0, 2] / safe, A[..., 1, 2] / safe)
+    det = b00 * (b11 * b22 - b12**2) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
+    r = np.clip(det / 2.0, -1.0, 1.0)
+    return np.where(p > 0, q + 2.0 * p * np.cos(np.arccos(r) / 3.0 + 2.0 * np.pi / 3.0), q)
 
 
 # --- helpers ------------------------------------------------------------------------------------
