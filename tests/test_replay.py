@@ -31,7 +31,7 @@ P_OBJECT = TCP_CENTER + np.array([0.01, 0.02, -0.16])  # object centre of the ci
 PIVOTS = {"radius_1": P_OBJECT + [-0.28, 0.0, 0.0], "radius_2": P_OBJECT + [0.0, -0.25, 0.0]}
 PHASES = (("free_space", 0.0, 1.0), ("radius_1", 1.0, 2.0), ("radius_2", 2.0, 3.0))
 TENSION, NOISE = 20.0, 0.2  # [N]
-MARGIN = 0.1  # [s] around a phase change where the monitor may still be switching
+MARGIN = 0.02  # [s] (10 samples) around a phase change where the monitor may still be switching
 
 
 def tcp_pose(t: np.ndarray) -> np.ndarray:
