@@ -276,6 +276,8 @@ def test_bad_input_is_reported():
         segment(t, poses, n_modes=0, pose_kind="position")
     with pytest.raises(FitError, match="cannot hold"):
         segment(t[:15], poses[:15], n_modes=2, pose_kind="position")
+    with pytest.raises(FitError, match=r"15 frames over 0.6 s cannot hold 1 mode\(s\) of at least"):
+        segment(t[:15], poses[:15], pose_kind="position")  # shorter than min_duration
 
 
 def test_plot_segmentation_writes_an_image(tmp_path):

@@ -215,6 +215,7 @@ class GMMSegmenter(BaseEstimator):
         t, poses = _check_inputs(t, poses, pose_kind)
         keypoints = None if keypoints is None else np.asarray(keypoints, dtype=np.float64)
         features = pose_features(t, poses, pose_kind=pose_kind)
+        mixtures: dict[int, _Mixture] = {}
         with threadpool_limits(limits=1):  # tiny matrices: BLAS threads only add overhead
             if self.refine:
                 results = self._refined(self._counts(t), t, poses, pose_kind, keypoints)
@@ -223,7 +224,7 @@ class GMMSegmenter(BaseEstimator):
                 results = {m: mix.paper(features, self.min_frames) for m, mix in mixtures.items()}
             self.scores_ = {m: result.score for m, result in results.items()}
             self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
-            mixture = self._mixture(self.n_modes_, features)
+            mixture = mixtures.get(self.n_modes_) or self._mixture(self.n_modes_, features)
         best = results[self.n_modes_]
         self.labels_, self.constraint_types_ = best.labels, best.types
         self.weights_, self.gmm_, self.order_ = mixture.weights, mixture.gmm, mixture.order
@@ -284,12 +285,15 @@ class GMMSegmenter(BaseEstimator):
             min_duration=self.min_duration,
             min_frames=self.min_frames,
         )
+        fitting = [m for m in counts if m in coarse]
+        if not fitting:
+            msg = (
+                f"segment: poses: {len(t)} frames over {t[-1] - t[0]:.1f} s cannot hold "
+                f"{counts[0]} mode(s) of at least {self.min_duration} s each"
+            )
+            raise FitError(msg)
         candidates = self._candidate_types(pose_kind)
-        return {
-            m: self._refine(labels, frames, candidates, cell)
-            for m, labels in coarse.items()
-            if m in counts
-        }
+        return {m: self._refine(coarse[m], frames, candidates, cell) for m in fitting}
 
     def _candidate_types(self, pose_kind: PoseKind) -> list[type[Constraint]]:
         if self.candidates is not None:
@@ -461,9 +465,7 @@ def projected_weights(gmm: GaussianMixture, time_feature: ArrayLike) -> Array:
     time_feature = np.asarray(time_feature, dtype=np.float64)[:, None]
     mean = gmm.means_[:, 0][None]
     var = gmm.covariances_[:, 0, 0][None]
-    log_p = np.log(gmm.weights_)[None] - 0.5 * (
-        np.log(2 * np.pi * var) + (time_feature - mean) ** 2 / var
-    )
+    log_p = np.log(gmm.weights_)[None] - 0.5 * (np.log(2 * np.pi * var) + (time_feature - mean) ** 2 / var)
     p = np.exp(log_p - log_p.max(axis=1, keepdims=True))
     return p / p.sum(axis=1, keepdims=True)
 
@@ -511,9 +513,7 @@ def contiguous_labels(
     return _labels_from_starts(starts, np.arange(n + 1), n)
 
 
-def _latest_starts(
-    ends: Labels, n: int, min_frames: int, t: ArrayLike | None, min_duration: float
-) -> Labels:
+def _latest_starts(ends: Labels, n: int, min_frames: int, t: ArrayLike | None, min_duration: float) -> Labels:
     """For a mode ending before frame index ``ends[j]`` (exclusive), the latest frame index it
     may start at (-1: none), given ``min_frames`` and ``min_duration``."""
     latest = ends - max(min_frames, 1)
@@ -615,9 +615,7 @@ def _plausible(fits: list[_ModeFit], labels: Labels, frames: _Frames, share: flo
     """Every constrained mode is explained by its constraint, and no two neighbouring modes are
     one contact (each one's constraint explaining the other's frames)."""
     masks = [labels == mode for mode in range(1, len(fits) + 1)]
-    if not all(
-        _explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)
-    ):
+    if not all(_explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)):
         return False
     return not any(
         min(
@@ -811,19 +809,13 @@ def _plane_pair_ms(tracks: Array, grid: Labels) -> Array:
     """Mean squared distance to the flattest plane through two point tracks (K, N, 3)."""
     start, end = np.triu_indices(len(grid), k=1)
     sums = [_segment_sums(track, grid)[start, end] for track in tracks]
-    scatters = [
-        _segment_sums(np.einsum("ni,nj->nij", track, track), grid)[start, end] for track in tracks
-    ]
+    scatters = [_segment_sums(np.einsum("ni,nj->nij", track, track), grid)[start, end] for track in tracks]
     n2 = 2.0 * (grid[end] - grid[start])
     flattest = np.full(len(start), np.inf)
     for i in range(len(tracks)):
         for j in range(i + 1, len(tracks)):
             mean = (sums[i] + sums[j]) / n2[:, None]
-            scatter = (
-                scatters[i]
-                + scatters[j]
-                - n2[:, None, None] * (mean[:, :, None] * mean[:, None, :])
-            )
+            scatter = scatters[i] + scatters[j] - n2[:, None, None] * (mean[:, :, None] * mean[:, None, :])
             flattest = np.minimum(flattest, _smallest_eigenvalue(scatter) / n2)
     out = np.full((len(grid), len(grid)), np.inf)
     out[start, end] = flattest
