@@ -11,25 +11,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import time
-from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
 from contactlearn.bags import load_object_to_tcp, read_wrench_recording, replay_recording
+from contactlearn.bench import data_dir, median_time
 from contactlearn.geometry import wrench_tcp_to_object
 from contactlearn.model import TaskModel
 
 BAG = "bags/cable_threading_online.bag"
 RESIDUAL_SAMPLES = 200_000  # the recording tiled to this many samples for the throughput
-
-
-def data_dir() -> Path:
-    default = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
-    return Path(os.environ.get("CONTACTLEARN_DATA", default))
 
 
 def cable_model() -> TaskModel:
@@ -63,15 +54,6 @@ def cable_model() -> TaskModel:
     )
 
 
-def median_seconds(run: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
     """Median times over ``repeats`` runs on the shared cable bag (1774 wrench messages).
 
@@ -85,14 +67,15 @@ def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
     """
     from contactlearn.monitor import ContactMonitor
 
-    bag = data_dir() / BAG
-    if not bag.exists():
-        return {"skipped": f"shared data absent: {bag}"}
-    T_object_in_tcp = load_object_to_tcp(f"{data_dir() / 'object_to_tcp.json'}:cable")
+    data = data_dir()
+    if data is None or not (data / BAG).exists():
+        return {"skipped": f"shared data absent ({BAG})"}
+    bag = data / BAG
+    T_object_in_tcp = load_object_to_tcp(f"{data / 'object_to_tcp.json'}:cable")
     model = cable_model()
     recording = read_wrench_recording(bag)
-    read_s = median_seconds(lambda: read_wrench_recording(bag), repeats)
-    replay_s = median_seconds(lambda: replay_recording(recording, model, T_object_in_tcp), repeats)
+    read_s = median_time(lambda: read_wrench_recording(bag), repeats=repeats)
+    replay_s = median_time(lambda: replay_recording(recording, model, T_object_in_tcp), repeats=repeats)
 
     tiles = -(-RESIDUAL_SAMPLES // len(recording))
     T_tcp = np.tile(recording.T_tcp_in_base, (tiles, 1, 1))[:RESIDUAL_SAMPLES]
@@ -100,7 +83,7 @@ def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
     poses = T_tcp @ T_object_in_tcp
     wrenches = wrench_tcp_to_object(wrench_tcp, T_tcp, T_object_in_tcp)
     monitor = ContactMonitor(model)
-    residual_s = median_seconds(lambda: monitor.residuals_batch(poses, wrenches), repeats)
+    residual_s = median_time(lambda: monitor.residuals_batch(poses, wrenches), repeats=repeats)
     return {
         "n_samples": len(recording),
         "read_s": read_s,
