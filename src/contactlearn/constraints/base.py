@@ -135,8 +135,8 @@ class Constraint(ABC):
         columns = pose_columns(poses)
         if cls.n_rows == 0:
             return np.zeros((columns.shape[1], 0))
-        fun = cls.residual_function().map(columns.shape[1])
-        return np.asarray(fun(cls.flatten(params), columns)).T
+        # Called on a (12, N) matrix, the (12, 1) Function is evaluated column by column.
+        return np.asarray(cls.residual_function()(cls.flatten(params), columns)).T
 
     @classmethod
     def jacobian_function(cls, kind: Literal["twist", "euler"] = "twist") -> ca.Function:
