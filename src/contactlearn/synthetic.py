@@ -166,6 +166,9 @@ def _free_poses(end: Array, count: int, rng: np.random.Generator) -> Array:
     s = np.linspace(0.0, 1.0, count)
     start = end[:3, 3] + np.array([0.1, 0.05, 0.15])
     positions = _free_path(start, end[:3, 3], count, rng)
-    turn = Rotation.from_rotvec(np.outer(1.0 - s, rng.normal(scale=0.4, size=3)))
+    # Turning about an axis that itself changes on the way, as a hand does.
+    rotvec = np.outer(1.0 - s, rng.normal(scale=0.4, size=3))
+    rotvec += np.outer(np.sin(np.pi * s), rng.normal(scale=0.4, size=3))
+    turn = Rotation.from_rotvec(rotvec)
     R = (turn * Rotation.from_matrix(end[:3, :3])).as_matrix()
     return pose_from_rotation_translation(R, positions)
