@@ -6,20 +6,20 @@ The problem, for the inlier frames t (weights w_t) and the fitted parameters the
     s.t.      -s <= h_tj / sigma <= s      (every row j of every inlier frame t)
               |n| = 1 for unit-norm parameters, gauge(theta) = 0,   s >= 0
 
-with ``W = sum_t w_t``. This is the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals
-whitened by the robust residual scale ``sigma``, divided by N: the same minimizer, well scaled.
-The sum is built once per (type, known parameters, frame capacity) as ``residual_function().map``
-and the compiled solver is cached; the slack rows are imposed on an active set of the frames
-with the largest residuals (exact: the solve is repeated until no other frame violates them),
-so IPOPT's linear algebra does not grow with the number of frames.
+with ``W = sum_t w_t``: the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals whitened
+by the robust residual scale ``sigma`` and divided by N (well scaled for IPOPT).
 
-Outliers (frames of a neighbouring mode) are rejected by a trimmed refit: start from the
-closed-form guess on the best-fitting half, then keep frames within ``TRIM_CUTOFF`` robust
-(MAD-type) scales, refit, repeat until the inlier set is stable.
+Steps: a closed-form start (the type's ``initial_guess``, on all frames, then on the better
+half); trimmed Gauss-Newton rounds (frames beyond the chi(rows) ``TRIM_PROBABILITY`` quantile of
+the robust scale are outliers; refit until the inlier set settles); then IPOPT solves the problem
+above as SQP (:func:`_solver`, :func:`_polish`): the sum over frames enters each subproblem as
+its exact value, gradient and Hessian, summed inside CasADi by ``Function.map`` with reduction
+(no per-frame expression graph, a build that does not depend on N), and the slack rows are exact
+on an active set of the worst frames, repeated until no other frame exceeds the slack.
 
-Uncertainty: see :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
-``groups`` holds several) refitted by Gauss-Newton, plus a systematic term for the part of the
-residual that is smooth in time (model or calibration error) counted once per demonstration.
+Uncertainty: :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
+``groups`` holds several), plus a systematic term for the part of the residual that is smooth in
+time (model or calibration error), counted once per demonstration.
 """
 
 from __future__ import annotations
@@ -450,7 +450,12 @@ def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str,
 
 def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
     """Noise scale [m] from per-frame residual norms: a quantile / that quantile of chi(n_rows)."""
-    return max(float(np.quantile(norms, quantile)) / chi.ppf(quantile, n_rows), 1e-7)
+    return max(float(np.quantile(norms, quantile)) / _chi_quantile(quantile, n_rows), 1e-7)
+
+
+@lru_cache(maxsize=64)
+def _chi_quantile(quantile: float, n_rows: int) -> float:
+    return float(chi.ppf(quantile, n_rows))
 
 
 def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
@@ -462,7 +467,7 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
     """
     cls = model.cls
     columns = pose_columns(poses)
-    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
+    cutoff = _chi_quantile(TRIM_PROBABILITY, cls.n_rows)
     theta = _guess(cls, poses, keypoints, known)
     norms = _norms(cls, theta, columns)
     half = norms <= np.median(norms)
@@ -618,17 +623,24 @@ def _block_length(series: Array) -> int:
     return int(np.clip(np.ceil(tau), 1, max(1, n // 4)))
 
 
-def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator) -> Array:
-    """Frame multiplicities of one moving-block bootstrap replicate (demos resampled too)."""
+def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator,
+                       replicates: int) -> Array:  # fmt: skip
+    """Frame multiplicities (replicates, N) of moving-block bootstrap replicates.
+
+    With several demos, each replicate first resamples the demos (with replacement), then
+    blocks within each chosen demo.
+    """
     ids = np.unique(groups)
-    chosen = rng.choice(ids, size=len(ids), replace=True) if len(ids) > 1 else ids
-    weights = np.zeros(len(groups))
-    for g in chosen:
+    weights = np.zeros((replicates, len(groups)))
+    rows = np.arange(replicates)[:, None]
+    chosen = rng.choice(ids, size=(replicates, len(ids))) if len(ids) > 1 else np.tile(ids, (replicates, 1))
+    for g in ids:
         index = np.flatnonzero(groups == g)
         n, length = len(index), blocks[g]
-        starts = rng.integers(0, n - length + 1, size=int(np.ceil(n / length)))
-        picks = (starts[:, None] + np.arange(length)).ravel()[:n]
-        np.add.at(weights, index[picks], 1.0)
+        starts = rng.integers(0, n - length + 1, size=(replicates, -(-n // length)))
+        picks = (starts[:, :, None] + np.arange(length)).reshape(replicates, -1)[:, :n]
+        copies = (chosen == g).sum(axis=1)[:, None]  # how often each replicate drew demo g
+        np.add.at(weights, (rows, index[picks]), copies.astype(float))
     return weights
 
 
@@ -651,10 +663,11 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     """Covariance per fitted parameter, and the white-noise scale of the residual [m].
 
     ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits
-    on moving-block bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
-    resampled as clusters when there are several). ``C_sys``: the residual's smooth-in-time part
-    (variance ``s2``) may be model or calibration error that averaging frames does not remove, so
-    it is propagated as ``s2 (J^T J)^-1 N / G`` -- one independent realization per demo (G demos).
+    on moving-block bootstrap replicates (block length = the residuals' integrated
+    autocorrelation time; demos resampled as clusters when there are several). ``C_sys``: the
+    residual's smooth-in-time part (variance ``s2``) may be model or calibration error that
+    averaging frames does not remove, so it is propagated as ``s2 (J^T J)^-1 N / G`` -- one
+    independent realization per demo (G demos).
     """
     cls = model.cls
     columns = pose_columns(poses)
@@ -669,7 +682,7 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     norms = np.linalg.norm(h, axis=1)
     blocks = {g: _block_length(norms[groups == g]) for g in np.unique(groups)}
     rng = np.random.default_rng(random_state)
-    weights = np.stack([_bootstrap_weights(groups, blocks, rng) for _ in range(BOOTSTRAP_REPLICATES)])
+    weights = _bootstrap_weights(groups, blocks, rng, BOOTSTRAP_REPLICATES)
     k = Jz.shape[2]
     H = (weights @ np.einsum("nmi,nmj->nij", Jz, Jz).reshape(len(h), k * k)).reshape(-1, k, k)
     g = weights @ np.einsum("nmi,nm->ni", Jz, h)

@@ -8,8 +8,9 @@ Criterion (no threshold depends on a file; all scales come from the frames thems
    residual: split the frames into ``FOLDS`` contiguous blocks, refit on the others (Gauss-Newton
    from the full fit), and evaluate the block left out. A real contact keeps predicting frames
    it has not seen; a surface that merely passes through a free-space path does not.
-3. ``score = robust scale of the held-out residual per row / noise``: about 1 when the
-   constraint holds and the noise is white, larger with model error or when it does not hold.
+3. ``score = scale of the held-out residual per row / noise``, the scale read at the 80 %
+   quantile of the per-frame norms (as a chi quantile): about 1 when the constraint holds and
+   the noise is white, larger with model error or when it does not hold for a fifth of the frames.
 4. A type *holds* when its score is at most ``HOLD_SCORE``. The choice is the holding type that
    removes the most degrees of freedom (ties: the lower score); ``free`` when none holds.
    ``free`` is reported with the score ``HOLD_SCORE`` (it "explains" anything at that cost).
@@ -33,6 +34,9 @@ from .fit import ConstraintFit, fit_constraint, held_out_residuals
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
 HOLD_SCORE = 4.0
 FOLDS = 5
+#: The held-out residual's scale is read at this quantile: a type must explain 80 % of the frames
+#: (a median would accept a type that fits only half of them; a maximum, no segmentation slip).
+SCORE_QUANTILE = 0.8
 #: Candidate types per pose kind: a single tracked point has no orientation.
 CANDIDATES = {
     "position": ("free", "radius", "point"),
@@ -97,7 +101,8 @@ def _score(name: str, poses: Array, keypoints: Array | None, known: dict, noise:
     screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
                             uncertainty=False)  # fmt: skip
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
-    scale = np.median(held_out) / chi.median(cls.n_rows) / np.sqrt(cls.n_rows)
+    quantile = np.quantile(held_out, SCORE_QUANTILE)
+    scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
     return float(scale / noise)
 
 
