@@ -233,6 +233,22 @@ def test_ft_reading_is_unbiased_while_moving_at_constant_speed(task):
     np.testing.assert_allclose(obs.wrench_tcp, 0.0, atol=0.01)
 
 
+def test_robot_time_constant_sets_how_far_the_flange_yields():
+    def deflection(time_constant):
+        env = make_env("cable", robot_time_constant=time_constant, **QUIET)
+        env.external_wrench[:3] = [10.0, 0.0, 0.0]
+        target = env.T_tcp_home
+        for _ in range(500):
+            obs = env.step(target)
+        return np.linalg.norm(obs.T_tcp_in_base[:3, 3] - target[:3, 3])
+
+    stiff, soft = deflection(0.01), deflection(0.02)
+    assert 1e-4 < stiff < 3e-4  # 10 N against the default robot
+    assert soft / stiff == pytest.approx(4.0, rel=0.2)
+    with pytest.raises(ContactLearnError, match="robot_time_constant 0.001 s"):
+        make_env("cable", robot_time_constant=0.001)
+
+
 def test_ft_noise_and_bias_are_seeded():
     bias = np.array([1.0, -2.0, 0.5, 0.01, 0.02, -0.03])
     env = make_env("cable", seed=4, ft_bias=bias)

@@ -298,17 +298,23 @@ class _Hook:
 def _log_row(obs: Observation, estimate: Any, T_model_in_tcp: NDArray[np.float64]) -> tuple:
     pose = obs.T_tcp_in_base @ T_model_in_tcp
     wrench = wrench_tcp_to_object(obs.wrench_tcp, obs.T_tcp_in_base, T_model_in_tcp)
-    return (obs.t, estimate.mode_index, obs.truth.mode_index, pose, wrench,
-            list(estimate.residuals.values()))
+    return (obs.t, estimate.mode_index, obs.truth.mode_index, pose, wrench, list(estimate.residuals.values()))
 
 
-def _as_log(rows: list[tuple], events: list[Perturbation], path: NDArray[np.float64],
-            end_target: NDArray[np.float64]) -> EpisodeLog:
+def _as_log(
+    rows: list[tuple], events: list[Perturbation], path: NDArray[np.float64], end_target: NDArray[np.float64]
+) -> EpisodeLog:
     t, mode, true_mode, poses, wrench, residuals = zip(*rows, strict=True)
     return EpisodeLog(
-        t=np.asarray(t), mode=np.asarray(mode), true_mode=np.asarray(true_mode),
-        poses=np.asarray(poses), wrench=np.asarray(wrench), residuals=np.asarray(residuals),
-        perturbations=tuple(events), path=np.asarray(path), end_target=np.asarray(end_target),
+        t=np.asarray(t),
+        mode=np.asarray(mode),
+        true_mode=np.asarray(true_mode),
+        poses=np.asarray(poses),
+        wrench=np.asarray(wrench),
+        residuals=np.asarray(residuals),
+        perturbations=tuple(events),
+        path=np.asarray(path),
+        end_target=np.asarray(end_target),
     )
 
 
@@ -352,8 +358,14 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
         "force_p99_n": float(np.percentile(force, 99)),
         "episode_s": float(log.t[-1] - log.t[0]),
         "perturbations": [
-            {"kind": p.kind, "start_s": p.start, "duration_s": p.duration, "size_m": p.size,
-             "max_offset_cm": 100.0 * max_offset(log, p), "recovery_s": r}
+            {
+                "kind": p.kind,
+                "start_s": p.start,
+                "duration_s": p.duration,
+                "size_m": p.size,
+                "max_offset_cm": 100.0 * max_offset(log, p),
+                "recovery_s": r,
+            }
             for p, r in zip(log.perturbations, recoveries, strict=True)
         ],
     }
@@ -564,11 +576,18 @@ def run_demo(
     truth = env.true_constraints()
     recording = record_demonstration(env, seed=seed)
     demonstration = recording.to_demonstration(source=f"{task}_demo_seed{seed}.csv")
-    fit = learn_task([demonstration], modes="auto", constraints="auto",
-                     force_threshold=settings.force_threshold, window=settings.window)
+    fit = learn_task(
+        [demonstration],
+        modes="auto",
+        constraints="auto",
+        force_threshold=settings.force_threshold,
+        window=settings.window,
+    )
     model = fit.model
     T_model_in_tcp = env.T_object_in_tcp @ model_frame_in_object(
-        fit.demos[0].poses.reference, env.keypoints_in_object, model.pose_kind,
+        fit.demos[0].poses.reference,
+        env.keypoints_in_object,
+        model.pose_kind,
         R_object_home=(env.T_tcp_home @ env.T_object_in_tcp)[:3, :3],
     )
     path = fit.demos[0].poses.poses[:, :3, 3]
@@ -579,16 +598,21 @@ def run_demo(
     for name in variants:
         controller = _controller(model, T_model_in_tcp, settings, desired_force=VARIANTS[name])
         log = run_episode(
-            env, controller, T_model_in_tcp, path=path, end_target=end_target,
-            n_modes=len(truth), plans=() if quick else settings.perturbations,
-            max_time=MAX_EPISODE_TIME, on_step=on_step,
+            env,
+            controller,
+            T_model_in_tcp,
+            path=path,
+            end_target=end_target,
+            n_modes=len(truth),
+            plans=() if quick else settings.perturbations,
+            max_time=MAX_EPISODE_TIME,
+            on_step=on_step,
         )
         if on_step is not None:
             on_step(max(budget - len(log.t), 0))
         logs[name], metrics[name] = log, episode_metrics(log, n_modes=len(truth))
     metrics["geometry"] = model_geometry_errors(model, truth)
-    return DemoRun(task, seed, params, recording, demonstration, fit, truth, T_model_in_tcp,
-                   logs, metrics)
+    return DemoRun(task, seed, params, recording, demonstration, fit, truth, T_model_in_tcp, logs, metrics)
 
 
 def progress_total(*, quick: bool = False) -> int:
@@ -627,13 +651,18 @@ def model_frame_in_object(
     return T[0]
 
 
-def _controller(model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings: TaskSettings,
-                *, desired_force: bool) -> Any:
+def _controller(
+    model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings: TaskSettings, *, desired_force: bool
+) -> Any:
     from ..control import ConstraintAwareController
 
     controller = ConstraintAwareController(
-        model, T_model_in_tcp, alpha=settings.alpha, alpha_next=settings.alpha_next,
-        desired_wrench=desired_force, advance_timeout=demonstrated_frame_interval(model),
+        model,
+        T_model_in_tcp,
+        alpha=settings.alpha,
+        alpha_next=settings.alpha_next,
+        desired_wrench=desired_force,
+        advance_timeout=demonstrated_frame_interval(model),
     )
     controller.follower = OnwardFollower(controller.follower, model)
     return controller

@@ -37,7 +37,14 @@ from .ground_truth import (
     rake_constraints,
     rake_truth,
 )
-from .scenes import CableSceneParams, RakeSceneParams, cable_home_tcp, rake_home_tcp
+from .scenes import (
+    ROBOT_TIME_CONSTANT,
+    TIMESTEP,
+    CableSceneParams,
+    RakeSceneParams,
+    cable_home_tcp,
+    rake_home_tcp,
+)
 
 #: Default F/T sensor noise: standard deviation of force [N] and torque [N m] per axis.
 FT_NOISE_STD = (0.2, 0.2, 0.2, 0.005, 0.005, 0.005)
@@ -109,6 +116,8 @@ class SimEnv(ABC):
     seed : seeds the F/T noise
     ft_noise_std : float or (6,) [N, N m] standard deviation of the F/T noise per axis
     ft_bias : (6,) [N, N m] constant F/T offset
+    robot_time_constant : [s] of the weld that makes the flange follow its target (>= 4 ms);
+        its stiffness goes as 1 / time constant^2 (10 ms: the flange yields 0.16 mm to 10 N)
     """
 
     modes: tuple[str, ...] = ()
@@ -120,7 +129,11 @@ class SimEnv(ABC):
         seed: int = 0,
         ft_noise_std: float | ArrayLike = FT_NOISE_STD,
         ft_bias: ArrayLike = (0.0,) * 6,
+        robot_time_constant: float = ROBOT_TIME_CONSTANT,
     ) -> None:
+        if not robot_time_constant >= 2 * TIMESTEP:
+            msg = f"simulation: robot_time_constant {robot_time_constant} s; expected >= {2 * TIMESTEP} s"
+            raise ContactLearnError(msg)
         self.mujoco = import_mujoco()
         self.params = params
         self.ft_noise_std = np.broadcast_to(np.asarray(ft_noise_std, dtype=float), (6,)).copy()
@@ -133,6 +146,7 @@ class SimEnv(ABC):
         #: (6,) [N, N m] perturbation wrench on the object origin, base axes; set it freely.
         self.external_wrench = np.zeros(6)
         self._ids()
+        self.model.eq_solref[self._weld, 0] = robot_time_constant
         self.reset()
 
     def _ids(self) -> None:

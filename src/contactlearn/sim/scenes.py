@@ -329,8 +329,8 @@ def rake_home_tcp(params: RakeSceneParams) -> np.ndarray:
 
 # --- the robot shared by both scenes ---------------------------------------------------------
 
-#: Weld of the flange to its target: (time constant [s], damping ratio).
-ROBOT_WELD_SOLREF = "0.01 1"
+#: Time constant [s] of the weld of the flange to its target (critically damped).
+ROBOT_TIME_CONSTANT = 0.01
 
 
 #: Flange body: mass [kg] and diagonal inertia [kg m^2].
@@ -374,7 +374,7 @@ def robot_xml(
   </worldbody>
   <equality>
     <weld name="robot" body1="tcp_target" body2="tcp" relpose="0 0 0 1 0 0 0"
-          solref="{ROBOT_WELD_SOLREF}"/>
+          solref="{ROBOT_TIME_CONSTANT} 1"/>
   </equality>
   {extra}
   <sensor>
