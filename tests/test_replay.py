@@ -31,7 +31,7 @@ P_OBJECT = TCP_CENTER + np.array([0.01, 0.02, -0.16])  # object centre of the ci
 PIVOTS = {"radius_1": P_OBJECT + [-0.28, 0.0, 0.0], "radius_2": P_OBJECT + [0.0, -0.25, 0.0]}
 PHASES = (("free_space", 0.0, 1.0), ("radius_1", 1.0, 2.0), ("radius_2", 2.0, 3.0))
 TENSION, NOISE = 20.0, 0.2  # [N]
-MARGIN = 0.1  # [s] around a phase change where the monitor may still be switching
+MARGIN = 0.02  # [s] (10 samples) around a phase change where the monitor may still be switching
 
 
 def tcp_pose(t: np.ndarray) -> np.ndarray:
@@ -204,3 +204,13 @@ def test_cli_replays_the_shared_bag(tmp_path: Path, files: dict[str, Path]) -> N
     assert len(rows) == 1774
     late = [row["mode"] for row in rows if float(row["t"]) > 3.3]
     assert set(late) == {"free_space"}  # the sensor reads ~0.4 N there, below the 6 N threshold
+
+
+@pytest.mark.parametrize(
+    "extra", [("--window", "0"), ("--force-threshold", "-1"), ("--force-threshold", "nan")]
+)
+def test_cli_bad_monitor_settings_are_usage_errors(files: dict[str, Path], capsys, extra) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(replay_args(files, *extra))
+    assert stop.value.code == 2 and "expected a" in capsys.readouterr().err
+    assert not files["out"].exists()
