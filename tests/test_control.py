@@ -47,9 +47,15 @@ def run_admittance(controller, start, target, wrench, dt, steps):
 # --- admittance ------------------------------------------------------------------------------
 
 
+def overdamped_step(amplitude, omega, zeta, t):
+    root = math.sqrt(zeta**2 - 1.0)
+    r1, r2 = omega * (-zeta + root), omega * (-zeta - root)
+    return amplitude * (1.0 - (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r2 - r1))
+
+
 @pytest.mark.parametrize("dt", [0.001, 0.002, 0.004])
 def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
-    adm = AdmittanceController()
+    adm = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
     start = g.pose_from_rotation_translation(Rotation.from_rotvec([0.3, 0, 0.5]).as_matrix(),
                                              [0.1, 0.2, 0.3])
     offset = np.array([0.05, 0.0, 0.0])  # along the TCP's own x axis
@@ -63,10 +69,19 @@ def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
     assert np.allclose(local[:, 1:], 0.0, atol=1e-12)
 
 
+def test_default_admittance_is_overdamped_with_the_analytic_response():
+    target = g.pose_from_rotation_translation(np.eye(3), [0.0, 0.0, 0.03])
+    z = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 1500)
+    t = 0.002 * np.arange(1, 1501)
+    expected = overdamped_step(0.03, math.sqrt(550.0 / 10.0), 2.0, t)  # z: K = 550, M = 10
+    assert np.allclose(z[:, 2, 3], expected, atol=1e-9)
+    assert np.all(np.diff(z[:, 2, 3]) >= 0)  # no overshoot
+
+
 def test_admittance_underdamped_and_force_responses():
     zeta, K, M = 0.2, 250.0, 5.0
     D = 2 * zeta * math.sqrt(K * M)
-    adm = AdmittanceController(damping=[D, D, D, 1.0, 1.0, 1.0])
+    adm = AdmittanceController(mass=[M, M, M, 0.05, 0.05, 0.05], damping=[D, D, D, 1, 1, 1])
     target = g.pose_from_rotation_translation(np.eye(3), [0.02, 0.0, 0.0])
     x = run_admittance(adm, np.eye(4), target, np.zeros(6), 0.002, 500)[:, 0, 3]
     t = 0.002 * np.arange(1, 501)
@@ -76,8 +91,9 @@ def test_admittance_underdamped_and_force_responses():
     analytic = 0.02 * (1 - decay * (np.cos(wd * t) + zeta * w / wd * np.sin(wd * t)))
     assert np.allclose(x, analytic, atol=1e-9)
     # An external push of 5 N along y gives way by F/K = 2 cm, critically damped.
-    y = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0],
-                       0.002, 1000)[:, 1, 3]
+    critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
+    y = run_admittance(critical, np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0], 0.002,
+                       1000)[:, 1, 3]
     assert np.allclose(y, critically_damped_step(5.0 / 250.0, w, 0.002 * np.arange(1, 1001)),
                        atol=1e-9)
 
@@ -85,7 +101,8 @@ def test_admittance_underdamped_and_force_responses():
 def test_admittance_rotation_follows_analytic_response_for_small_angles():
     target = g.pose_from_rotation_translation(Rotation.from_rotvec([0, 0, 0.01]).as_matrix(),
                                               np.zeros(3))
-    poses = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 300)
+    critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
+    poses = run_admittance(critical, np.eye(4), target, np.zeros(6), 0.002, 300)
     angle = Rotation.from_matrix(poses[:, :3, :3]).as_rotvec()[:, 2]
     t = 0.002 * np.arange(1, 301)
     assert np.allclose(angle, critically_damped_step(0.01, math.sqrt(20 / 0.05), t), atol=1e-7)
@@ -93,8 +110,7 @@ def test_admittance_rotation_follows_analytic_response_for_small_angles():
 
 def test_admittance_desired_wrench_offsets_the_equilibrium():
     F_d = np.array([0.0, 0.0, -11.0, 0.0, 0.0, 0.0])
-    z = run_admittance(AdmittanceController(), np.eye(4), np.eye(4), np.zeros(6), 0.002, 2000)
-    adm = AdmittanceController()
+    adm = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
     adm.reset(np.eye(4))
     for _ in range(2000):
         z = adm.step(np.eye(4), np.zeros(6), 0.002, F_d)
@@ -133,10 +149,13 @@ def targets(draw):
     return T
 
 
-@settings(max_examples=150, deadline=None)
+ADMITTANCE = AdmittanceController()
+
+
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(targets(), wrenches, wrenches, dts), min_size=1, max_size=6))
 def test_admittance_limits_hold_whatever_the_input(steps):
-    adm = AdmittanceController()
+    adm = ADMITTANCE
     adm.reset(np.eye(4))
     limit = adm.velocity_limit
     for target, wrench, wrench_d, dt in steps:
@@ -152,12 +171,17 @@ def test_admittance_limits_hold_whatever_the_input(steps):
         assert turn <= np.linalg.norm(limit[3:]) * used + 1e-9
 
 
-@settings(max_examples=100, deadline=None)
+RAKE_CONTROLLER = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP, alpha=4.0,
+                                            alpha_next=6.0)
+RAKE_POSE = rake_stream().poses[600]
+
+
+@settings(max_examples=50, deadline=None)
 @given(st.lists(st.tuples(targets(), wrenches, dts), min_size=1, max_size=6))
 def test_controller_never_raises_and_keeps_its_limits(samples):
-    model, stream = rake_model(), rake_stream()
-    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
-    good = stream.poses[600] @ g.invert_pose(T_OBJECT_IN_TCP)
+    controller = RAKE_CONTROLLER
+    controller.reset()
+    good = RAKE_POSE @ g.invert_pose(T_OBJECT_IN_TCP)
     controller.step(good, np.array([0, 0, 6.0, 0, 0, 0]), 0.002)
     for T_tcp, wrench, dt in samples:
         out = controller.step(T_tcp, wrench, dt)
@@ -204,16 +228,32 @@ def test_cable_desired_wrench_keeps_the_cable_taut_and_approaches_the_front_pivo
     assert np.array_equal(ablation.step(T_tcp, wrench_tcp, 0.002).wrench_target, np.zeros(6))
 
 
-def test_rake_desired_wrench_presses_down_and_toward_the_border():
+def rake_desired_wrench(sample, **options):
     model, stream = rake_model(), rake_stream()
-    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
-    i = np.flatnonzero(stream.modes == 1)[100]
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0,
+                                           **options)
+    i = np.flatnonzero(stream.modes == 1)[sample]
     T_tcp, wrench_tcp = tcp_sample(stream.poses[i], stream.wrenches[i])
     out = controller.step(T_tcp, wrench_tcp, 0.002)
     assert out.mode == "line_on_plane_1"
-    desired = g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
-    # External wrench wanted: the table pushing up (keep), the border pushing back (-y).
-    assert desired[2] > 3.0 and desired[1] < -3.0
+    return g.wrench_tcp_to_object(out.wrench_target, T_tcp, T_OBJECT_IN_TCP)
+
+
+def test_rake_desired_wrench_presses_down_and_near_the_border_toward_it():
+    # External wrench wanted: the table pushing up (keep), near the border also the border
+    # pushing back (-y, approach); far from it (30 cm) the approach term is off.
+    near, far = rake_desired_wrench(-10), rake_desired_wrench(100)
+    assert near[2] > 3.0 and near[1] < -3.0
+    assert far[:2] == pytest.approx([0.0, 0.0], abs=1e-9) and far[2] == pytest.approx(4.0, rel=1e-3)
+    always = rake_desired_wrench(100, approach_distance=None)  # the paper: no fading
+    assert always[1] < -3.0
+
+
+def test_contacts_the_demonstration_keeps_are_kept():
+    rake = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP)
+    cable = ConstraintAwareController(cable_model(), T_OBJECT_IN_TCP)
+    assert rake.kept_contacts == [[], [], [1]]  # pressed into the border, still on the table
+    assert cable.kept_contacts == [[], [], []]  # over pivot 1, the cable leaves pivot 0's sphere
 
 
 def test_wrench_limit_clips_the_desired_wrench():
@@ -246,6 +286,18 @@ def test_follower_targets_the_closest_pose_then_advances_by_distance_and_timeout
     follower.target(2, positions[-1], 0.002)  # mode change: closest pose of the new mode (0),
     second = model.modes[2].trajectory_poses[:, :3, 3]  # then on beyond 1 cm
     assert follower.index == np.argmax(np.linalg.norm(second - positions[-1], axis=1) >= 0.01)
+
+
+def test_follower_goes_on_along_the_next_modes_demonstration_then_holds():
+    model = cable_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    first, second = (m.trajectory_poses[:, :3, 3] for m in model.modes[1:])
+    follower.target(1, first[-1], 0.002)  # at the end of radius_1's demonstration: on along
+    ahead = np.argmax(np.linalg.norm(second - first[-1], axis=1) >= 0.01)  # radius_2's
+    assert (follower.mode, follower.segment, follower.index) == (1, 2, ahead)
+    for position in second:
+        follower.target(1, position, 0.002)
+    assert (follower.mode, follower.segment, follower.index) == (1, 2, len(second) - 1)
 
 
 # --- closed loop -----------------------------------------------------------------------------

@@ -6,20 +6,20 @@ The problem, for the inlier frames t (weights w_t) and the fitted parameters the
     s.t.      -s <= h_tj / sigma <= s      (every row j of every inlier frame t)
               |n| = 1 for unit-norm parameters, gauge(theta) = 0,   s >= 0
 
-with ``W = sum_t w_t``. This is the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals
-whitened by the robust residual scale ``sigma``, divided by N: the same minimizer, well scaled.
-The sum is built once per (type, known parameters, frame capacity) as ``residual_function().map``
-and the compiled solver is cached; the slack rows are imposed on an active set of the frames
-with the largest residuals (exact: the solve is repeated until no other frame violates them),
-so IPOPT's linear algebra does not grow with the number of frames.
+with ``W = sum_t w_t``: the paper's ``sum |h|^2 + N beta + N s, |h| <= s`` in residuals whitened
+by the robust residual scale ``sigma`` and divided by N (well scaled for IPOPT).
 
-Outliers (frames of a neighbouring mode) are rejected by a trimmed refit: start from the
-closed-form guess on the best-fitting half, then keep frames within ``TRIM_CUTOFF`` robust
-(MAD-type) scales, refit, repeat until the inlier set is stable.
+Steps: a closed-form start (the type's ``initial_guess``, on all frames, then on the better
+half); trimmed Gauss-Newton rounds (frames beyond the chi(rows) ``TRIM_PROBABILITY`` quantile of
+the robust scale are outliers; refit until the inlier set settles); then IPOPT solves the problem
+above as SQP (:func:`_solver`, :func:`_polish`): the sum over frames enters each subproblem as
+its exact value, gradient and Hessian, summed inside CasADi by ``Function.map`` with reduction
+(no per-frame expression graph, a build that does not depend on N), and the slack rows are exact
+on an active set of the worst frames, repeated until no other frame exceeds the slack.
 
-Uncertainty: see :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
-``groups`` holds several) refitted by Gauss-Newton, plus a systematic term for the part of the
-residual that is smooth in time (model or calibration error) counted once per demonstration.
+Uncertainty: :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
+``groups`` holds several), plus a systematic term for the part of the residual that is smooth in
+time (model or calibration error), counted once per demonstration.
 """
 
 from __future__ import annotations
@@ -359,21 +359,26 @@ def _constraint_basis(model: _Model, theta: Array) -> Array:
 
 
 @cache
-def _normal_equations(cls: type[Constraint]) -> ca.Function:
-    """(theta, pose, w) -> (w |h|^2, w J^T h, w J^T J) for one frame, J = dh/dtheta."""
+def _normal_equations(cls: type[Constraint], exact: bool) -> ca.Function:
+    """(theta, pose, w) -> (w |h|^2, w J^T h, w M) for one frame, J = dh/dtheta.
+
+    ``M = J^T J`` (Gauss-Newton), or with ``exact`` half the exact Hessian of |h|^2,
+    ``J^T J + sum_j h_j d2h_j/dtheta2``.
+    """
     theta = ca.SX.sym("theta", cls.n_params())
     pose = ca.SX.sym("pose", 12)
     weight = ca.SX.sym("weight")
     h = cls.residual_function()(theta, pose)
     J = ca.jacobian(h, theta)
-    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * (J.T @ J)]
+    curvature = ca.hessian(ca.sumsqr(h), theta)[0] / 2 if exact else J.T @ J
+    terms = [weight * ca.sumsqr(h), weight * (J.T @ h), weight * curvature]
     return ca.Function(f"normal_{cls.type}", [theta, pose, weight], terms)
 
 
 @lru_cache(maxsize=32)
-def _normal_map(cls: type[Constraint], n: int) -> ca.Function:
+def _normal_map(cls: type[Constraint], n: int, exact: bool = False) -> ca.Function:
     """:func:`_normal_equations` summed over n frames inside CasADi (map with reduction)."""
-    return _normal_equations(cls).map(n, [True, False, False], [True, True, True])
+    return _normal_equations(cls, exact).map(n, [True, False, False], [True, True, True])
 
 
 def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
@@ -410,7 +415,7 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
             step = 0.5 * step
         else:
             break
-        done = current - new[0] <= 1e-12 * max(current, 1e-30)
+        done = current - new[0] <= 1e-10 * current or np.max(np.abs(step)) < 1e-9
         theta, (current, g, H, eq, A) = trial, new
         if done:
             break
@@ -445,7 +450,12 @@ def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str,
 
 def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
     """Noise scale [m] from per-frame residual norms: a quantile / that quantile of chi(n_rows)."""
-    return max(float(np.quantile(norms, quantile)) / chi.ppf(quantile, n_rows), 1e-7)
+    return max(float(np.quantile(norms, quantile)) / _chi_quantile(quantile, n_rows), 1e-7)
+
+
+@lru_cache(maxsize=64)
+def _chi_quantile(quantile: float, n_rows: int) -> float:
+    return float(chi.ppf(quantile, n_rows))
 
 
 def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
@@ -457,7 +467,7 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
     """
     cls = model.cls
     columns = pose_columns(poses)
-    cutoff = np.sqrt(chi2.ppf(TRIM_PROBABILITY, cls.n_rows))
+    cutoff = _chi_quantile(TRIM_PROBABILITY, cls.n_rows)
     theta = _guess(cls, poses, keypoints, known)
     norms = _norms(cls, theta, columns)
     half = norms <= np.median(norms)
@@ -474,7 +484,7 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
         theta, stats = _polish(model, theta, columns, inliers.astype(float), scale, stats)
         norms = _norms(cls, theta, columns)
         new = norms <= cutoff * _robust_scale(norms[inliers], cls.n_rows)
-        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+        if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
         inliers = new
     return theta, inliers, stats
@@ -487,10 +497,15 @@ def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cu
         theta = _gauss_newton(model, theta, columns, inliers.astype(float))
         norms = _norms(model.cls, theta, columns)
         new = norms <= cutoff * _robust_scale(norms[inliers], model.cls.n_rows)
-        if new.sum() < MIN_FRAMES or np.array_equal(new, inliers):
+        if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
         inliers = new
     return theta, inliers, norms
+
+
+def _settled(new: Array, old: Array) -> bool:
+    """Whether an inlier set is stable: at most 0.2 % of the frames (or none) changed."""
+    return int(np.sum(new != old)) <= 0.002 * len(new)
 
 
 def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
@@ -506,8 +521,9 @@ def _solver(model: _Model) -> ca.Function:
     """The IPOPT subproblem at theta_k (built once per type and known names; see the docstring).
 
     ``sum_t w_t |h_t(theta_k + d)|^2`` enters through its exact value ``c``, gradient ``2 b``
-    and Gauss-Newton Hessian ``2 A`` at theta_k, summed over all frames beforehand by the
-    mapped, reduced :func:`_normal_equations`; the slack rows and the equality rows are exact.
+    and Hessian ``2 A`` at theta_k (its second-order expansion), summed over all frames
+    beforehand by the mapped, reduced :func:`_normal_equations`; the slack rows and the
+    equality rows are exact. Repeated from the new theta (SQP), this is Newton's method.
     """
     cls = model.cls
     n_free, n_theta = len(model.free_index), cls.n_params()
@@ -544,7 +560,7 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
     the active set exceeds the slack."""
     cls, free = model.cls, model.free_index
     solver = _solver(model)
-    normal = _normal_map(cls, columns.shape[1])
+    normal = _normal_map(cls, columns.shape[1], exact=True)
     slots = cls.n_rows * ACTIVE_SLOTS
     lbg = np.concatenate([np.full(slots, -np.inf), np.zeros(slots + model.n_eq)])
     ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
@@ -600,26 +616,31 @@ def _block_length(series: Array) -> int:
         return 1
     spectrum = np.fft.rfft(x, 2 * n)
     acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
-    acf = acf / acf[0]
-    tau = 1.0
-    for window in range(1, n):
-        tau = 1.0 + 2.0 * acf[1 : window + 1].sum()
-        if window >= 5.0 * tau:
-            break
+    taus = 1.0 + 2.0 * np.cumsum(acf[1:] / acf[0])  # tau(window) for window = 1 .. n-1
+    windows = np.arange(1, n)
+    stop = np.flatnonzero(windows >= 5.0 * taus)
+    tau = taus[stop[0]] if len(stop) else taus[-1]
     return int(np.clip(np.ceil(tau), 1, max(1, n // 4)))
 
 
-def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator) -> Array:
-    """Frame multiplicities of one moving-block bootstrap replicate (demos resampled too)."""
+def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Generator,
+                       replicates: int) -> Array:  # fmt: skip
+    """Frame multiplicities (replicates, N) of moving-block bootstrap replicates.
+
+    With several demos, each replicate first resamples the demos (with replacement), then
+    blocks within each chosen demo.
+    """
     ids = np.unique(groups)
-    chosen = rng.choice(ids, size=len(ids), replace=True) if len(ids) > 1 else ids
-    weights = np.zeros(len(groups))
-    for g in chosen:
+    weights = np.zeros((replicates, len(groups)))
+    rows = np.arange(replicates)[:, None]
+    chosen = rng.choice(ids, size=(replicates, len(ids))) if len(ids) > 1 else np.tile(ids, (replicates, 1))
+    for g in ids:
         index = np.flatnonzero(groups == g)
         n, length = len(index), blocks[g]
-        starts = rng.integers(0, n - length + 1, size=int(np.ceil(n / length)))
-        picks = (starts[:, None] + np.arange(length)).ravel()[:n]
-        np.add.at(weights, index[picks], 1.0)
+        starts = rng.integers(0, n - length + 1, size=(replicates, -(-n // length)))
+        picks = (starts[:, :, None] + np.arange(length)).reshape(replicates, -1)[:, :n]
+        copies = (chosen == g).sum(axis=1)[:, None]  # how often each replicate drew demo g
+        np.add.at(weights, (rows, index[picks]), copies.astype(float))
     return weights
 
 
@@ -642,10 +663,11 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     """Covariance per fitted parameter, and the white-noise scale of the residual [m].
 
     ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits
-    on moving-block bootstrap replicates (block length = the residuals' integrated autocorrelation time; demos
-    resampled as clusters when there are several). ``C_sys``: the residual's smooth-in-time part
-    (variance ``s2``) may be model or calibration error that averaging frames does not remove, so
-    it is propagated as ``s2 (J^T J)^-1 N / G`` -- one independent realization per demo (G demos).
+    on moving-block bootstrap replicates (block length = the residuals' integrated
+    autocorrelation time; demos resampled as clusters when there are several). ``C_sys``: the
+    residual's smooth-in-time part (variance ``s2``) may be model or calibration error that
+    averaging frames does not remove, so it is propagated as ``s2 (J^T J)^-1 N / G`` -- one
+    independent realization per demo (G demos).
     """
     cls = model.cls
     columns = pose_columns(poses)
@@ -660,9 +682,10 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     norms = np.linalg.norm(h, axis=1)
     blocks = {g: _block_length(norms[groups == g]) for g in np.unique(groups)}
     rng = np.random.default_rng(random_state)
-    weights = np.stack([_bootstrap_weights(groups, blocks, rng) for _ in range(BOOTSTRAP_REPLICATES)])
-    H = np.einsum("bn,nmi,nmj->bij", weights, Jz, Jz)
-    g = np.einsum("bn,nmi,nm->bi", weights, Jz, h)
+    weights = _bootstrap_weights(groups, blocks, rng, BOOTSTRAP_REPLICATES)
+    k = Jz.shape[2]
+    H = (weights @ np.einsum("nmi,nmj->nij", Jz, Jz).reshape(len(h), k * k)).reshape(-1, k, k)
+    g = weights @ np.einsum("nmi,nm->ni", Jz, h)
     steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
     c_boot = np.atleast_2d(np.cov(steps.T))
     total = c_boot + c_sys
