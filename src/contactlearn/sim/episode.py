@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from ..geometry import wrench_tcp_to_object
 from ..model import TaskModel
-from .ground_truth import geometry_errors
+from .ground_truth import TAUT_TOLERANCE, geometry_errors
 from .robot import CableEnv, Observation, SimEnv
 
 PerturbationKind = Literal["unhook", "push", "slip", "lift"]
@@ -123,13 +123,13 @@ class PerturbationPlan:
 
 #: The paper's disturbances of the cable task: pushed 20 cm off the path while taut around
 #: pivot 0, unhooked from pivot 1 for a second while working around it, the cable slipping
-#: 1.5 cm through its clamp. The last two wait until the plug is 5 cm from where the cable
+#: 1.5 cm through its clamp. The unhooking waits until the plug is 5 cm from where the cable
 #: hooked: there pivot 0, pivot 1 and the plug are in line, and the two taut modes load the
 #: plug alike (the paper's ambiguous case), so no monitor can tell them apart.
 CABLE_PERTURBATIONS = (
     PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
     PerturbationPlan("unhook", mode=2, delay=1.0, duration=1.0, travel=0.05),
-    PerturbationPlan("slip", mode=2, delay=1.0, duration=0.3, size=0.015, travel=0.05),
+    PerturbationPlan("slip", mode=2, delay=1.0, duration=0.3, size=0.015),
 )
 #: The rake task: pushed 20 cm sideways along the table, then lifted 5 cm off it.
 RAKE_PERTURBATIONS = (
@@ -142,8 +142,8 @@ PUSH_STIFFNESS = (250.0, 250.0, 550.0)
 #: Pushes rise and fall over this time [s] (a hand, not a hammer).
 PUSH_RAMP = 0.15
 #: The cable drops onto pivot 1 when the route over it is at most this much longer [m] (the
-#: plug within about 8 mm of the line through the pivots).
-HOOK_SLACK = 0.0005
+#: plug within about 12 mm of the line through the pivots).
+HOOK_SLACK = 0.001
 
 
 def run_episode(
@@ -300,7 +300,8 @@ class _Hook:
 
     def update(self) -> None:
         straight, over_pivot1 = self.env.data.ten_length[self.routes]
-        if not self.env.hooked and over_pivot1 - straight < HOOK_SLACK:
+        fits = over_pivot1 - self.env.cable_limit < TAUT_TOLERANCE  # what set_hooked accepts
+        if not self.env.hooked and fits and over_pivot1 - straight < HOOK_SLACK:
             self.env.set_hooked(True)
 
 
@@ -344,14 +345,16 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
     dict
         ``detection_accuracy`` (fraction of steps where the monitor's mode is the true one),
         ``transition_latency_ms`` (median delay from a true mode change to the monitor's, over
-        the changes it caught), ``missed_transitions``, ``task_success``, ``final_mode_held_s``,
+        the changes it caught), ``missed_transitions``, ``task_success`` (final mode held
+        :data:`FINAL_HOLD`, see :func:`final_mode_held`; end within :data:`PATH_TOLERANCE` of
+        the demonstration's; every perturbation recovered), ``final_mode_held_s``,
         ``end_error_cm``, ``max_force_n``, ``force_p99_n`` (the 99th percentile of the force
         norm, which a single impact does not move), ``episode_s``, and per perturbation its
         ``max_offset_cm`` from the path and ``recovery_s`` (``None``: never recovered).
     """
     latencies = transition_latencies(log.t, log.true_mode, log.mode)
     recoveries = [recovery_time(log, p) for p in log.perturbations]
-    held = final_mode_held(log.t, log.true_mode, n_modes - 1)
+    held = final_mode_held(log.t, log.true_mode, log.mode, n_modes - 1)
     end_error = float(np.linalg.norm(log.positions[-1] - log.end_target))
     success = held >= FINAL_HOLD and end_error <= PATH_TOLERANCE and None not in recoveries
     caught = [x for x in latencies if x is not None]
@@ -405,11 +408,18 @@ def transition_latencies(
     return out
 
 
-def final_mode_held(t: NDArray[np.float64], true_mode: NDArray[np.int64], final: int) -> float:
-    """How long [s] the episode ends in mode ``final`` without leaving it."""
-    if true_mode[-1] != final:
+def final_mode_held(
+    t: NDArray[np.float64], true_mode: NDArray[np.int64], mode: NDArray[np.int64], final: int
+) -> float:
+    """How long [s] the episode ends in mode ``final``, truly and as the monitor sees it.
+
+    Both count: a robot that sits where the last mode's geometry holds without knowing it
+    (e.g. a cable lying taut over its pivot with no tension) has not done the task.
+    """
+    there = (true_mode == final) & (mode == final)
+    if not there[-1]:
         return 0.0
-    left = np.flatnonzero(true_mode != final)
+    left = np.flatnonzero(~there)
     start = left[-1] + 1 if len(left) else 0
     return float(t[-1] - t[start])
 
@@ -530,7 +540,7 @@ class TaskSettings:
 #:   swings a critically damped (2 N m s/rad) wrist at its 1 rad/s limit.
 TASKS: dict[str, TaskSettings] = {
     "cable": TaskSettings(6.0, 50, 20.0, 8.0, CABLE_PERTURBATIONS, hysteresis=0.03),
-    "rake": TaskSettings(2.5, 25, 10.0, 6.0, RAKE_PERTURBATIONS, rotational_damping=15.0),
+    "rake": TaskSettings(2.5, 25, 10.0, 6.0, RAKE_PERTURBATIONS),
 }
 #: The controller variants compared: with the desired force F_d, and plain admittance (F_d = 0).
 VARIANTS = {"constraint_aware": True, "plain_admittance": False}
