@@ -9,9 +9,6 @@ import numpy as np
 import pytest
 
 pytest.importorskip("mujoco")
-# TEMPORARY: skip until the fitting stages (segmentation, constraint fit and selection) are on main.
-pytest.importorskip("contactlearn.segmentation")
-pytest.importorskip("contactlearn.constraints.select")
 
 from contactlearn.cli import main  # noqa: E402
 from contactlearn.demo import Demonstration  # noqa: E402

@@ -135,9 +135,14 @@ def _rotation(rng) -> np.ndarray:
 
 mujoco = pytest.importorskip("mujoco")
 
-from contactlearn.constraints import get_constraint  # noqa: E402
-from contactlearn.keypoints import poses_from_keypoints  # noqa: E402
-from contactlearn.sim import CableSceneParams, HandGains, make_env, record_demonstration  # noqa: E402
+from contactlearn.pipeline import fit_task, learn_task  # noqa: E402
+from contactlearn.sim import (  # noqa: E402
+    CableSceneParams,
+    HandGains,
+    RakeSceneParams,
+    make_env,
+    record_demonstration,
+)
 from contactlearn.sim.episode import (  # noqa: E402
     TASKS,
     PerturbationPlan,
@@ -199,33 +204,33 @@ def test_the_cable_hooks_onto_pivot_1_only_where_it_runs_over_it():
         assert obs.truth.mode_index == (2 if hooks else 1)
 
 
-def glue_model(recording, types, *, monitor) -> tuple[TaskModel, np.ndarray]:
-    """TEMPORARY until the fitting pipeline is on main: modes from the true labels, each
-    fitted with its type's closed-form start. Returns the model and its reference keypoints."""
-    kp = poses_from_keypoints(recording.keypoints)
-    labels, t = recording.labels[kp.kept], recording.t[kp.kept]
-    modes = []
-    for index, kind in enumerate(types):
-        poses, times = kp.poses[labels == index], t[labels == index]
-        params = get_constraint(kind).initial_guess(poses, kp.reference)
-        name = "free_space" if kind == "free" else f"{kind}_{index}"
-        modes.append(Mode(name, kind, params, {"n_frames": len(poses)}, times - times[0], poses))
-    return TaskModel(tuple(modes), pose_kind=kp.pose_kind, monitor=monitor), kp.reference
-
-
 @pytest.fixture(scope="module")
 def cable_setup():
-    params = CableSceneParams.sample(5)
-    env = make_env("cable", params, seed=5)
-    recording = record_demonstration(env, seed=5)
+    """A fitted cable model (the pipeline on a simulated demonstration) and its scene."""
+    env = make_env("cable", CableSceneParams.sample(5), seed=5)
     settings = TASKS["cable"]
-    model, reference = glue_model(recording, ["free", "radius", "radius"],
-                                  monitor={"force_threshold": settings.force_threshold,
-                                           "window": settings.window})
+    fit = learn_task([record_demonstration(env, seed=5).to_demonstration()],
+                     force_threshold=settings.force_threshold, window=settings.window)
     T = env.T_object_in_tcp @ model_frame_in_object(
-        reference, env.keypoints_in_object, model.pose_kind,
+        fit.demos[0].poses.reference, env.keypoints_in_object, fit.model.pose_kind,
         R_object_home=(env.T_tcp_home @ env.T_object_in_tcp)[:3, :3])
-    return env, model, T
+    return env, fit.model, T
+
+
+@pytest.mark.parametrize(("task", "seed"), [("cable", 5), ("cable", 6), ("rake", 5), ("rake", 6)])
+def test_a_model_fitted_to_a_simulated_demo_recovers_the_scene_geometry(task, seed):
+    env = make_env(task, (CableSceneParams if task == "cable" else RakeSceneParams).sample(seed), seed=seed)
+    model = fit_task([record_demonstration(env, seed=seed).to_demonstration()],
+                     modes="auto", constraints="auto")
+    errors = model_geometry_errors(model, env.true_constraints())
+    assert errors["modes_found"] == "3/3"
+    if task == "cable":
+        assert errors["types"] == ["free", "radius", "radius"]
+        assert errors["pivot_error_cm"] <= 1.0  # both pivots
+    else:
+        assert errors["types"] == ["free", "line_on_plane", "hinge"]
+        assert errors["plane_normal_error_deg"] <= 1.0
+        assert errors["hinge_axis_error_cm"] <= 1.0
 
 
 def cable_episode(setup, max_time: float, *, desired_force: bool = True) -> EpisodeLog:

@@ -18,6 +18,7 @@ from .model import write_text_atomic
 #: Metric rows of the table: key in ``metrics.json``, label, format, target (text).
 METRIC_ROWS = (
     ("detection_accuracy", "detection accuracy", "{:.3f}", ">= 0.95 (aim 0.98)"),
+    ("detection_accuracy_unperturbed", "detection accuracy outside perturbations", "{:.3f}", ""),
     ("transition_latency_ms", "transition latency, median [ms]", "{:.0f}", ""),
     ("missed_transitions", "transitions not caught", "{:d}", "0"),
     ("task_success", "task success", "{}", "true"),
@@ -120,7 +121,8 @@ def _metrics_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
 
 def _perturbation_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
     names = list(metrics)
-    head = "".join(f"<th>{_e(name)}: recovery [s]</th><th>offset [cm]</th>" for name in names)
+    head = "".join(f"<th>{_e(name)}: recovery [s]</th><th>moved [cm]</th><th>off path [cm]</th>"
+                   for name in names)
     rows = []
     count = max((len(m.get("perturbations", [])) for m in metrics.values()), default=0)
     for i in range(count):
@@ -132,6 +134,7 @@ def _perturbation_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
             css = "hit" if recovery is not None else "miss"
             text = _format(recovery, "{:.2f}") if p else "not reached"
             cells.append(f"<td class='{css}'>{_e(text)}</td>")
+            cells.append(f"<td>{_e(_format(p.get('displacement_cm'), '{:.1f}'))}</td>")
             cells.append(f"<td>{_e(_format(p.get('max_offset_cm'), '{:.1f}'))}</td>")
         label = f"{first['kind']} ({first['duration_s']:.1f} s)"
         rows.append(f"<tr><td>{_e(label)}</td>{''.join(cells)}</tr>")

@@ -127,14 +127,14 @@ class PerturbationPlan:
 #: hooked: there pivot 0, pivot 1 and the plug are in line, and the two taut modes load the
 #: plug alike (the paper's ambiguous case), so no monitor can tell them apart.
 CABLE_PERTURBATIONS = (
-    PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
+    PerturbationPlan("push", mode=1, delay=2.0, duration=2.0, size=0.20),
     PerturbationPlan("unhook", mode=2, delay=1.0, duration=1.0, travel=0.05),
     PerturbationPlan("slip", mode=2, delay=1.0, duration=0.3, size=0.015),
 )
-#: The rake task: pushed 20 cm sideways along the table, then lifted 5 cm off it.
+#: The rake task: pushed 20 cm sideways along the table, then (once back) lifted 5 cm off it.
 RAKE_PERTURBATIONS = (
-    PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
-    PerturbationPlan("lift", mode=1, delay=1.5, duration=1.0, size=0.05),
+    PerturbationPlan("push", mode=1, delay=2.0, duration=2.0, size=0.20),
+    PerturbationPlan("lift", mode=1, delay=4.0, duration=1.0, size=0.05),
 )
 #: Stiffness [N/m] the pushes work against (the paper's admittance stiffness in x, y and z):
 #: a push of ``size`` pulls with ``size`` times it.
@@ -344,13 +344,17 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
     -------
     dict
         ``detection_accuracy`` (fraction of steps where the monitor's mode is the true one),
+        ``detection_accuracy_unperturbed`` (the same outside perturbations: a hand pushing or
+        lifting the object loads the wrist sensor like a contact, which no force-based monitor
+        can tell apart),
         ``transition_latency_ms`` (median delay from a true mode change to the monitor's, over
         the changes it caught), ``missed_transitions``, ``task_success`` (final mode held
         :data:`FINAL_HOLD`, see :func:`final_mode_held`; end within :data:`PATH_TOLERANCE` of
         the demonstration's; every perturbation recovered), ``final_mode_held_s``,
         ``end_error_cm``, ``max_force_n``, ``force_p99_n`` (the 99th percentile of the force
         norm, which a single impact does not move), ``episode_s``, and per perturbation its
-        ``max_offset_cm`` from the path and ``recovery_s`` (``None``: never recovered).
+        ``max_offset_cm`` from the path, ``displacement_cm`` from where it began and
+        ``recovery_s`` (``None``: never recovered).
     """
     latencies = transition_latencies(log.t, log.true_mode, log.mode)
     recoveries = [recovery_time(log, p) for p in log.perturbations]
@@ -359,8 +363,12 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
     success = held >= FINAL_HOLD and end_error <= PATH_TOLERANCE and None not in recoveries
     caught = [x for x in latencies if x is not None]
     force = np.linalg.norm(log.wrench[:, :3], axis=1)
+    disturbed = np.zeros(len(log.t), dtype=bool)
+    for p in log.perturbations:
+        disturbed |= (log.t >= p.start) & (log.t <= p.end)
     return {
         "detection_accuracy": float(np.mean(log.mode == log.true_mode)),
+        "detection_accuracy_unperturbed": float(np.mean((log.mode == log.true_mode)[~disturbed])),
         "transition_latency_ms": float(np.median(caught) * 1e3) if caught else None,
         "missed_transitions": latencies.count(None),
         "task_success": bool(success),
@@ -376,11 +384,21 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
                 "duration_s": p.duration,
                 "size_m": p.size,
                 "max_offset_cm": 100.0 * max_offset(log, p),
+                "displacement_cm": 100.0 * displacement(log, p),
                 "recovery_s": r,
             }
             for p, r in zip(log.perturbations, recoveries, strict=True)
         ],
     }
+
+
+def displacement(log: EpisodeLog, perturbation: Perturbation) -> float:
+    """Largest distance [m] of the object from where it was when ``perturbation`` began."""
+    during = (log.t >= perturbation.start) & (log.t <= perturbation.end)
+    if not during.any():
+        return 0.0
+    positions = log.positions[during]
+    return float(np.linalg.norm(positions - positions[0], axis=1).max())
 
 
 def max_offset(log: EpisodeLog, perturbation: Perturbation) -> float:
