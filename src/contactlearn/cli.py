@@ -245,7 +245,7 @@ def _run_demo(args: argparse.Namespace) -> None:
     out = Path(args.output)
     start = time.perf_counter()
     with tqdm(total=progress_total(quick=args.quick), unit="step", file=sys.stderr,
-              desc=f"demo {args.task}", leave=False) as bar:
+              desc=f"demo {args.task}", leave=False, mininterval=1.0) as bar:
         run = run_demo(args.task, seed=args.seed, quick=args.quick, on_step=bar.update)
     out.mkdir(parents=True, exist_ok=True)
     names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}

@@ -433,8 +433,7 @@ def plot_geometry_vs_truth(path: str | os.PathLike[str], frames: list[Any], mode
                          colour=colours(index % 10), style="-", label=f"fitted {mode.name}")
         if index < len(truth):
             _draw_constraint(ax, truth[index], centre, colour="k", style=":",
-                             label=f"true {truth[index]['type']}" if truth[index]["type"] != "free"
-                             else None)
+                             label=f"true, mode {index}" if truth[index]["type"] != "free" else None)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
