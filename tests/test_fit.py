@@ -109,7 +109,10 @@ def test_rake_edge_on_tilted_plane():
     normal = truth[1]["normal"]
     angle = np.degrees(np.arccos(min(1.0, fit.params["normal"] @ normal)))
     assert angle < 0.5
-    assert float(fit.params["offset"]) == pytest.approx(float(truth[1]["offset"]), abs=0.002)
+    # The offset trades with the edge's height in the object frame (the rake tilts only
+    # +-0.25 rad): weakly determined, within its region and 6 mm.
+    assert float(fit.params["offset"]) == pytest.approx(float(truth[1]["offset"]), abs=0.006)
+    assert fit.in_region("offset", truth[1]["offset"])
     assert np.linalg.norm(fit.params["normal"]) == pytest.approx(1.0)
     assert fit.rms < 0.002 and fit.converged
 
