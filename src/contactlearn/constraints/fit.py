@@ -68,7 +68,7 @@ IPOPT_OPTIONS = {
 MOTION_ADVICE = {
     "radius": "sweep the object over a wider patch of the sphere, in two directions",
     "point": "rotate the object further, about more than one axis, around the contact point",
-    "line_on_plane": "slide the edge over a wider area and turn it about the surface normal",
+    "line_on_plane": "tilt the object about its edge and slide and turn the edge over a wider area",
     "hinge": "rotate the object further about the hinge axis",
 }
 
