@@ -9,8 +9,12 @@ from scipy.spatial.transform import Rotation
 from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
 from contactlearn.constraints.types import AXIS_POINT_SPACING
 from contactlearn.errors import FitError
-from contactlearn.geometry import apply_spatial_twist, pose_from_rotation_translation, pose_to_vector
-from contactlearn.geometry import vector_to_pose
+from contactlearn.geometry import (
+    apply_spatial_twist,
+    pose_from_rotation_translation,
+    pose_to_vector,
+    vector_to_pose,
+)
 
 CONSTRAINED = [name for name, cls in CONSTRAINT_TYPES.items() if cls.n_rows]
 

@@ -168,6 +168,20 @@ def test_seeded_bootstrap_is_reproducible():
     np.testing.assert_array_equal(a, b)
 
 
+def test_frames_that_do_not_move_are_a_fit_error():
+    resting = poses_from_positions(np.tile([0.1, 0.2, 0.3], (50, 1)))
+    with pytest.raises(FitError, match="singular on these 50 frames"):
+        fit_constraint("radius", resting)
+
+
+def test_known_hinge_point_keeps_the_fit_exact():
+    modes, reference, truth = rake_modes()
+    free = fit_constraint("hinge", modes[2], keypoints=reference)
+    known = fit_constraint("hinge", modes[2], keypoints=reference, known={"c0": truth[2]["c0"]})
+    np.testing.assert_array_equal(known.params["c0"], truth[2]["c0"])
+    assert known.rms < 1.2 * free.rms and "c0" not in known.covariance
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

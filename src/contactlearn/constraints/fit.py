@@ -205,6 +205,10 @@ def fit_constraint(
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
     model = _model(cls, tuple(sorted(known_values)))
     theta, inliers, stats = _trimmed_fit(model, poses, kp, known_values, polish)
+    if not np.all(np.isfinite(theta)) or not _regular(model, theta, pose_columns(poses)):
+        msg = (f"constraint '{kind}': the fit is singular on these {len(poses)} frames "
+               "(do they move at all?)")  # fmt: skip
+        raise FitError(msg)
     params = cls.canonical(cls.unflatten(theta))
     theta = cls.flatten(params)
     norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
@@ -344,6 +348,12 @@ def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
     return np.linalg.norm(np.asarray(rows), axis=0)
 
 
+def _regular(model: _Model, theta: Array, columns: Array) -> bool:
+    """Whether h and its parameter Jacobian are finite on every frame (not at a singular point)."""
+    h, J = _linearize(model, theta, columns)
+    return bool(np.all(np.isfinite(h)) and np.all(np.isfinite(J)))
+
+
 def _constraint_basis(model: _Model, theta: Array) -> Array:
     """Basis (n_free, k) of parameter steps that keep the equality rows (unit norm, gauge)."""
     n_free = len(model.free_index)
@@ -403,6 +413,8 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
 
     current, g, H, eq, A = evaluate(theta)
     for _ in range(steps):
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
+            break  # a singular point of h (e.g. a sphere of zero radius); the caller checks
         H = H + 1e-9 * np.trace(H) / len(H) * np.eye(len(H))
         kkt = np.block([[H, A.T], [A, np.zeros((len(A), len(A)))]])
         step = np.linalg.lstsq(kkt, -np.concatenate([g, eq]), rcond=None)[0][: len(H)]

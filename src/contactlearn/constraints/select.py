@@ -98,8 +98,11 @@ def _score(name: str, poses: Array, keypoints: Array | None, known: dict, noise:
     cls = get_constraint(name)
     if cls.n_rows == 0:
         return HOLD_SCORE
-    screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
-                            uncertainty=False)  # fmt: skip
+    try:
+        screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
+                                uncertainty=False)  # fmt: skip
+    except FitError:
+        return float("inf")  # singular on these frames: it explains nothing
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)
     scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
