@@ -250,7 +250,7 @@ def _pooled_mode(results: Sequence[DemoResult], index: int) -> tuple[NDArray, ND
 def _mode(index: int, fit: ConstraintFit, first: DemoResult) -> Mode:
     mask = first.segmentation.labels == index
     t = first.t[mask]
-    name = "free_space" if fit.type == "free" else f"{fit.type}_{index}"
+    name = "free_space" if fit.type == "free" and index == 0 else f"{fit.type}_{index}"
     return Mode(
         name=name,
         constraint_type=fit.type,
