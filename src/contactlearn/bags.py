@@ -40,6 +40,7 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation, Slerp
 
 from .errors import BagFormatError, ContactLearnError
+from .fileio import write_text_atomic
 from .geometry import (
     check_pose,
     invert_pose,
@@ -47,7 +48,7 @@ from .geometry import (
     wrench_adjoint,
     wrench_tcp_to_object,
 )
-from .model import TaskModel, write_text_atomic
+from .model import TaskModel
 
 Array = NDArray[np.float64]
 

@@ -128,7 +128,7 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
 
 def _run_segment(args: argparse.Namespace) -> None:
     from .demo import load_demo
-    from .model import write_text_atomic
+    from .fileio import write_text_atomic
     from .pipeline import learn_segmentation
 
     demo = load_demo(args.demo)
@@ -237,7 +237,7 @@ def _run_demo(args: argparse.Namespace) -> None:
 
     from tqdm import tqdm
 
-    from .model import write_text_atomic
+    from .fileio import write_text_atomic
     from .report import write_demo_report
     from .sim.demonstrator import write_demo_csv
     from .sim.episode import metrics_document, progress_total, run_demo

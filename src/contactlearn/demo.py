@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import DemoFormatError
-from .model import write_text_atomic
+from .fileio import write_text_atomic
 
 
 @dataclass(frozen=True)

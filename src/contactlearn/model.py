@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -20,6 +19,7 @@ from numpy.typing import NDArray
 
 from .constraints import CONSTRAINT_TYPES, Constraint
 from .errors import ModelFormatError
+from .fileio import write_text_atomic
 
 FORMAT = "contactlearn.task"
 VERSION = 1
@@ -127,19 +127,6 @@ class TaskModel:
             pose_kind=pose_kind,
             monitor=monitor,
         )
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _mode_to_dict(mode: Mode) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .model import write_text_atomic
+from .fileio import write_text_atomic
 
 #: Metric rows of the table: key in ``metrics.json``, label, format, target (text).
 METRIC_ROWS = (
