@@ -74,7 +74,11 @@ def _describe_fit(name: str, fit) -> str:
     for key, value in fit.params.items():
         values = ", ".join(f"{v:.4f}" for v in np.atleast_1d(value))
         cov = fit.covariance.get(key)
-        spread = "known" if cov is None else f"+/- {1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov)))) * 1e3:.1f} mm (95 %)"
+        if cov is None:
+            spread = "known"
+        else:
+            half_width = 1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov))))
+            spread = f"+/- {half_width * 1e3:.1f} mm (95 %)"
         lines.append(f"    {key} = [{values}] {spread}")
     return "\n".join(lines)
 

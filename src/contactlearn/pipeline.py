@@ -221,7 +221,8 @@ def _segmentation_from_labels(demo: Demonstration, kp: KeypointPoses) -> Segment
 def _check_known(known: dict[int, Mapping[str, ArrayLike]], count: int, types: list[str] | None) -> None:
     for index, params in known.items():
         if not 0 <= index < count:
-            msg = f"--known {index}.{next(iter(params), '?')}: mode {index} does not exist (modes 0..{count - 1})"
+            name = next(iter(params), "?")
+            msg = f"--known {index}.{name}: mode {index} does not exist (modes 0..{count - 1})"
             raise FitError(msg)
         if types is not None:
             cls = get_constraint(types[index])
