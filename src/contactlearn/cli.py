@@ -74,7 +74,11 @@ def _describe_fit(name: str, fit) -> str:
     for key, value in fit.params.items():
         values = ", ".join(f"{v:.4f}" for v in np.atleast_1d(value))
         cov = fit.covariance.get(key)
-        spread = "known" if cov is None else f"+/- {1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov)))) * 1e3:.1f} mm (95 %)"
+        if cov is None:
+            spread = "known"
+        else:
+            half_width = 1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov))))
+            spread = f"+/- {half_width * 1e3:.1f} mm (95 %)"
         lines.append(f"    {key} = [{values}] {spread}")
     return "\n".join(lines)
 
@@ -128,7 +132,7 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
 
 def _run_segment(args: argparse.Namespace) -> None:
     from .demo import load_demo
-    from .model import write_text_atomic
+    from .fileio import write_text_atomic
     from .pipeline import learn_segmentation
 
     demo = load_demo(args.demo)
@@ -237,7 +241,7 @@ def _run_demo(args: argparse.Namespace) -> None:
 
     from tqdm import tqdm
 
-    from .model import write_text_atomic
+    from .fileio import write_text_atomic
     from .report import write_demo_report
     from .sim.demonstrator import write_demo_csv
     from .sim.episode import metrics_document, progress_total, run_demo
