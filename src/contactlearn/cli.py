@@ -66,20 +66,24 @@ def _run_fit(args: argparse.Namespace) -> None:
 
 
 def _describe_fit(name: str, fit) -> str:
+    from .constraints import get_constraint
+
     head = f"{name}: {fit.type}, {fit.n_frames} frames"
     if fit.type == "free":
         return head
     status = "converged" if fit.converged else f"NOT converged ({fit.solver})"
     lines = [f"{head}, rms {fit.rms * 1e3:.2f} mm, max {fit.max * 1e3:.2f} mm, {status}"]
+    half_widths = fit.half_widths()
+    unit = {p.name for p in get_constraint(fit.type).params if p.unit_norm}
     for key, value in fit.params.items():
         values = ", ".join(f"{v:.4f}" for v in np.atleast_1d(value))
-        cov = fit.covariance.get(key)
-        if cov is None:
+        if key not in half_widths:
             spread = "known"
+        elif key in unit:  # a unit direction: its region is an angle
+            spread = f"95 % region {np.degrees(half_widths[key]):.2f} deg"
         else:
-            half_width = 1.96 * np.sqrt(np.max(np.diag(np.atleast_2d(cov))))
-            spread = f"+/- {half_width * 1e3:.1f} mm (95 %)"
-        lines.append(f"    {key} = [{values}] {spread}")
+            spread = f"95 % region semi-axis {half_widths[key] * 1e3:.1f} mm"
+        lines.append(f"    {key} = [{values}] ({spread})")
     return "\n".join(lines)
 
 
