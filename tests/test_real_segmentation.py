@@ -25,11 +25,8 @@ FILES = {  # file: number of modes in the authors' notes (data README)
 }
 
 SHORTFALLS = {
-    "plug_less_2": "88.7 % agreement: the stored contact is a resting plug, its start undetermined",
-    "plug_less_3": "86.6 % agreement: the stored contact is a resting plug, its start undetermined",
-    "plug_threading_2": "83.5 % agreement: frames 15-17 s lie on the second sphere (1 mm), "
-    "the labels put them on the first (its fit to the labels: 3.4 mm median)",
-    "rake_5": "3 modes: a 4 s lowering of the rake along a vertical plane counts as a contact",
+    "rake_5": "3 modes: a lowering of the rake along a vertical plane (1.8 s of frames, then a "
+    "2 s gap in the recording) counts as a contact",
 }
 
 
@@ -54,7 +51,8 @@ def test_modes_and_agreement_meet_the_target(data_dir, name):
 
 
 @pytest.mark.parametrize("name", list(FILES))
-def test_given_the_count_every_file_agrees_on_most_frames(data_dir, name):
+def test_given_the_count_every_file_meets_the_target(data_dir, name):
+    """92-100 % measured (plug_threading_2 the least)."""
     t, kp, reference = _load(data_dir, name)
     seg = segment(t, kp.poses, n_modes=FILES[name], pose_kind=kp.pose_kind, keypoints=kp.reference)
-    assert np.mean(seg.labels == reference) >= 0.83
+    assert np.mean(seg.labels == reference) >= 0.90

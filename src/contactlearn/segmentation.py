@@ -42,6 +42,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
 from sklearn.base import BaseEstimator
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
@@ -172,6 +173,10 @@ class GMMSegmenter(BaseEstimator):
         min_frames: int = 10,
         candidates: tuple[str, ...] | None = None,
         max_iter: int = 10,
+        approach_time: float = 1.0,
+        noise_factor: float = 3.0,
+        noise_floor: float = 0.001,
+        break_time: float = 0.2,
     ) -> None:
         self.n_modes = n_modes
         self.max_modes = max_modes
@@ -185,6 +190,10 @@ class GMMSegmenter(BaseEstimator):
         self.min_frames = min_frames
         self.candidates = candidates
         self.max_iter = max_iter
+        self.approach_time = approach_time
+        self.noise_factor = noise_factor
+        self.noise_floor = noise_floor
+        self.break_time = break_time
 
     def fit(
         self,
@@ -218,15 +227,21 @@ class GMMSegmenter(BaseEstimator):
         mixtures: dict[int, _Mixture] = {}
         with threadpool_limits(limits=1):  # tiny matrices: BLAS threads only add overhead
             if self.refine:
-                results = self._refined(self._counts(t), t, poses, pose_kind, keypoints)
+                frames = self._frames(t, poses, pose_kind, keypoints)
+                results = self._refined(self._counts(t), frames, pose_kind)
             else:
                 mixtures = {m: self._mixture(m, features) for m in self._counts(t)}
                 results = {m: mix.paper(features, self.min_frames) for m, mix in mixtures.items()}
             self.scores_ = {m: result.score for m, result in results.items()}
             self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
-            mixture = mixtures.get(self.n_modes_) or self._mixture(self.n_modes_, features)
-        best = results[self.n_modes_]
-        self.labels_, self.constraint_types_ = best.labels, best.types
+            best = results[self.n_modes_]
+            labels = best.labels
+            if self.refine:
+                mixture = self._mixture(self.n_modes_, features, init=labels)
+                labels = self._place_boundaries(labels, best.types, mixture, frames)
+            else:
+                mixture = mixtures[self.n_modes_]
+        self.labels_, self.constraint_types_ = labels, best.types
         self.weights_, self.gmm_, self.order_ = mixture.weights, mixture.gmm, mixture.order
         return self
 
@@ -252,17 +267,17 @@ class GMMSegmenter(BaseEstimator):
             raise FitError(msg)
         return [int(self.n_modes)]
 
-    def _mixture(self, n_modes: int, features: Array) -> _Mixture:
+    def _mixture(self, n_modes: int, features: Array, *, init: Labels | None = None) -> _Mixture:
+        """The paper's mixture; with ``init`` (N,) labels, started from those modes' statistics."""
+        start = {} if init is None else _mixture_start(features, init, n_modes)
         gmm = GaussianMixture(
-            n_components=n_modes, covariance_type="full", random_state=self.random_state
+            n_components=n_modes, covariance_type="full", random_state=self.random_state, **start
         ).fit(features)
         order = np.argsort(gmm.means_[:, 0])
         return _Mixture(gmm, order, projected_weights(gmm, features[:, 0])[:, order])
 
-    def _refined(
-        self, counts: list[int], t: Array, poses: Array, pose_kind: PoseKind, keypoints
-    ) -> dict[int, _Result]:
-        frames = _Frames(
+    def _frames(self, t: Array, poses: Array, pose_kind: PoseKind, keypoints) -> _Frames:
+        return _Frames(
             t=t,
             poses=poses,
             keypoints=keypoints,
@@ -274,13 +289,16 @@ class GMMSegmenter(BaseEstimator):
             min_duration=self.min_duration,
             min_frames=self.min_frames,
         )
+
+    def _refined(self, counts: list[int], frames: _Frames, pose_kind: PoseKind) -> dict[int, _Result]:
+        t = frames.t
         coarse, cell = changepoint_labels(
             t,
-            poses,
+            frames.poses,
             frames.evidence,
             max_modes=max(counts),
             pose_kind=pose_kind,
-            keypoints=keypoints,
+            keypoints=frames.keypoints,
             tolerance=self.tolerance,
             min_duration=self.min_duration,
             min_frames=self.min_frames,
@@ -334,6 +352,55 @@ class GMMSegmenter(BaseEstimator):
         if not _plausible(fits, labels, frames, self.min_explained):
             score = np.inf
         return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits])
+
+    def _place_boundaries(
+        self, labels: Labels, types: list[str], mixture: _Mixture, frames: _Frames
+    ) -> Labels:
+        """Move the boundaries to where the contacts begin and end, the way a person labels.
+
+        The first contact begins where its constraint, fitted away from its approach, starts
+        holding (:meth:`_holds`) without a break, walking back in time; if the free-space
+        motion has not ended there, it begins where it ends (the first boundary of the paper's
+        mixture started from these modes), but at most ``approach_time`` later: the fit cannot
+        tell the last of the approach from contact, the mixture sees the hand settle. A contact
+        followed by one that removes as many DOFs (one sphere, then another) lasts while its
+        constraint holds: where both explain the frames, the earlier contact is kept.
+        A tighter constraint (a hinge after a line on a plane) keeps its place.
+        """
+        starts = list(np.flatnonzero(np.diff(labels)) + 1)
+        if not starts:
+            return labels
+        classes = [get_constraint(name) for name in types[1:]]
+        ends = starts[1:] + [len(labels)]
+        gmm_start = _first_boundary(mixture.weights, self.min_frames)
+        holds, settled = self._holds(classes[0], starts[0], ends[0], frames)
+        approach = _edge_of_run(holds, settled, -1, frames.t, self.break_time)
+        latest = int(np.searchsorted(frames.t, frames.t[approach] + self.approach_time))
+        starts[0] = int(np.clip(gmm_start, approach, latest))
+        for k in range(1, len(starts)):
+            if classes[k].dof_removed == classes[k - 1].dof_removed:
+                holds, _ = self._holds(classes[k - 1], starts[k - 1], starts[k], frames)
+                starts[k] = _edge_of_run(holds, starts[k] - 1, +1, frames.t, self.break_time) + 1
+        return _labels_from_boundaries(_clip_starts(starts, labels, frames), len(labels))
+
+    def _holds(self, cls: type[Constraint], start: int, end: int, frames: _Frames) -> tuple[Mask, int]:
+        """(N,) frames within noise of a constraint fitted to frames [start, end) less its approach.
+
+        The fit leaves out the first ``approach_time`` of the mode; the noise scale is the
+        robust rms distance of the fitted frames, a frame holds within ``noise_factor`` times
+        that, clipped to [``noise_floor``, ``tolerance``].
+        """
+        core = np.zeros(len(frames.t), dtype=bool)
+        core[start:end] = True
+        settled = core & (frames.t >= frames.t[start] + self.approach_time)
+        if settled.sum() >= frames.min_frames:
+            core = settled
+        params, _ = _robust_params(cls, core, core, frames)
+        distances = constraint_distances(cls, params, frames.poses)
+        rows = max(cls.n_rows, 1)
+        noise = np.sqrt(np.median(distances[core] ** 2) * rows / chi2.ppf(0.5, rows))
+        threshold = np.clip(self.noise_factor * noise, self.noise_floor, frames.tolerance)
+        return distances <= threshold, int(np.flatnonzero(core)[0])
 
 
 @dataclass(frozen=True)
@@ -531,6 +598,63 @@ def _running_argmin(values: Array) -> tuple[Array, Labels]:
     is_new_min = values <= np.concatenate([[np.inf], running[:-1]])
     where = np.maximum.accumulate(np.where(is_new_min, np.arange(len(values)), 0))
     return running, where
+
+
+def _mixture_start(features: Array, labels: Labels, n_modes: int) -> dict[str, Array]:
+    """GaussianMixture starting point (weights, means, precisions) from the modes of ``labels``."""
+    ridge = 1e-6 * np.eye(features.shape[1])
+    groups = [features[labels == mode] for mode in range(n_modes)]
+    return {
+        "weights_init": np.array([len(g) for g in groups], dtype=np.float64) / len(features),
+        "means_init": np.array([g.mean(axis=0) for g in groups]),
+        "precisions_init": np.array([np.linalg.inv(np.cov(g.T) + ridge) for g in groups]),
+    }
+
+
+def _first_boundary(weights: Array, min_frames: int) -> int:
+    """First boundary of the paper's labelling from projected weights (N, M)."""
+    labels = contiguous_labels(-np.log(np.maximum(weights, 1e-300)), min_frames)
+    return int(np.flatnonzero(np.diff(labels))[0]) + 1
+
+
+def _edge_of_run(holds: Mask, begin: int, step: int, t: Array, break_time: float) -> int:
+    """Walking from frame ``begin`` by ``step`` (-1 or +1), the last frame that holds before
+    frames stop holding for ``break_time`` [s] (shorter lapses are glitches)."""
+    edge, lapse_from = begin, None
+    for i in range(begin + step, -1 if step < 0 else len(holds), step):
+        if holds[i]:
+            edge, lapse_from = i, None
+        elif lapse_from is None:
+            lapse_from = i
+        if lapse_from is not None and abs(t[i] - t[lapse_from]) >= break_time:
+            break
+    return edge
+
+
+def _clip_starts(starts: list[int], labels: Labels, frames: _Frames) -> list[int]:
+    """Keep every mode at least ``min_frames`` and ``min_duration`` long; a start that cannot
+    move so far keeps its place in ``labels``."""
+    t, n = frames.t, len(labels)
+    original = np.flatnonzero(np.diff(labels)) + 1
+    bounds = [0] + list(starts) + [n]
+    for k in range(1, len(bounds) - 1):
+        earliest = _earliest_end(bounds[k - 1], t, frames)
+        latest = _latest_starts(np.array([bounds[k + 1]]), n, frames.min_frames, t, frames.min_duration)[0]
+        bounds[k] = int(np.clip(bounds[k], earliest, latest)) if earliest <= latest else int(original[k - 1])
+    return bounds[1:-1]
+
+
+def _earliest_end(start: int, t: Array, frames: _Frames) -> int:
+    """Earliest frame index at which a mode starting at ``start`` may end (exclusive)."""
+    by_time = int(np.searchsorted(t, t[start] + frames.min_duration, side="left")) + 1
+    return max(start + frames.min_frames, by_time)
+
+
+def _labels_from_boundaries(starts: list[int], n: int) -> Labels:
+    labels = np.zeros(n, dtype=int)
+    for start in starts:
+        labels[start:] += 1
+    return labels
 
 
 def _near_modes(labels: Labels, cell: int) -> Mask:
