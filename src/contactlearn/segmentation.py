@@ -32,6 +32,12 @@
    constraint explains less than ``min_explained`` of that mode's motion, or when two
    neighbouring modes are one contact (each one's constraint explaining that much of the
    other's). The least score wins. The GMM's projected weights are reported alongside.
+
+3. **Boundaries** (with ``refine``), placed the way a person labels: the first contact begins
+   where its constraint, fitted without its first second (the approach), holds from then on;
+   if the hand is still settling there (the paper's GMM, started from these modes, ends free
+   space later), up to ``approach_time`` later. A contact followed by another of as many DOFs
+   (a sphere after a sphere) lasts while its constraint holds.
 """
 
 from __future__ import annotations
@@ -138,6 +144,21 @@ class GMMSegmenter(BaseEstimator):
         supports (``radius`` for positions; ``radius, point, line_on_plane, hinge`` for poses).
     max_iter : int
         Most fit / re-segment rounds of the per-frame refinement.
+    approach_time : float [s]
+        How long closing in on a contact takes (a cable pulled taut, a rake settling on the
+        table): about a second in the shared demonstrations. The first ``approach_time`` of a
+        contact stays out of the fit that decides where it begins, and the end of the
+        free-space motion may delay the start by at most this much.
+    noise_factor : float
+        A frame holds a constraint when it lies within this many noise levels of it, the noise
+        level being the robust rms distance of the frames the constraint was fitted to;
+        3 (three standard deviations) keeps 99.7 % of frames in contact.
+    noise_floor : float [m]
+        Least such threshold: the ~1 mm noise of the camera keypoints. The largest is
+        ``tolerance``.
+    break_time : float [s]
+        A contact starts (walking back in time) or ends only where frames stop holding its
+        constraint for this long; shorter lapses are vision glitches (a few camera frames).
 
     Attributes
     ----------
@@ -148,7 +169,8 @@ class GMMSegmenter(BaseEstimator):
     n_modes_ : int
         M, as chosen or given.
     gmm_ : sklearn.mixture.GaussianMixture
-        The mixture of the chosen M (components in sklearn's order; ``order_`` sorts them).
+        The mixture of the chosen M (components in sklearn's order; ``order_`` sorts them),
+        started from the constraint segmentation's modes when ``refine``.
     order_ : (M,) int
         GMM component of each mode, in time order.
     scores_ : dict[int, float]
