@@ -73,7 +73,7 @@ def test_default_admittance_is_overdamped_with_the_analytic_response():
     target = g.pose_from_rotation_translation(np.eye(3), [0.0, 0.0, 0.03])
     z = run_admittance(AdmittanceController(), np.eye(4), target, np.zeros(6), 0.002, 1500)
     t = 0.002 * np.arange(1, 1501)
-    expected = overdamped_step(0.03, math.sqrt(550.0 / 10.0), 2.0, t)  # z: K = 550, M = 10
+    expected = overdamped_step(0.03, math.sqrt(550.0 / 10.0), 1.5, t)  # z: K = 550, M = 10
     assert np.allclose(z[:, 2, 3], expected, atol=1e-9)
     assert np.all(np.diff(z[:, 2, 3]) >= 0)  # no overshoot
 

@@ -66,9 +66,9 @@ class AdmittanceController:
     damping : (6,) [N s/m x3, N m s/rad x3], optional
         D; None: ``2 damping_ratio sqrt(K M)``.
     damping_ratio : float
-        zeta for the default D. 2 (overdamped) by default: in contact the environment stiffens
-        the loop, and damping that is critical for the free-space K leaves it underdamped —
-        with a robot's lag, a limit cycle (seen in the MuJoCo rake scene at zeta = 1).
+        zeta for the default D; 1.5 (overdamped) by default: in contact the environment
+        stiffens the loop, and damping that is critical for the free-space K leaves it
+        underdamped — with a robot's lag, a limit cycle (seen in the MuJoCo rake scene).
     velocity_limit : (6,) [m/s x3, rad/s x3]
         Never exceeded by the commanded twist, whatever the input.
     max_dt : float
@@ -90,7 +90,7 @@ class AdmittanceController:
         stiffness: ArrayLike = PAPER_STIFFNESS,
         mass: ArrayLike = (10.0, 10.0, 10.0, 0.5, 0.5, 0.5),
         damping: ArrayLike | None = None,
-        damping_ratio: float = 2.0,
+        damping_ratio: float = 1.5,
         velocity_limit: ArrayLike = (0.25, 0.25, 0.25, 1.0, 1.0, 1.0),
         max_dt: float = 0.05,
     ) -> None:
