@@ -109,7 +109,10 @@ def test_rake_edge_on_tilted_plane():
     normal = truth[1]["normal"]
     angle = np.degrees(np.arccos(min(1.0, fit.params["normal"] @ normal)))
     assert angle < 0.5
-    assert float(fit.params["offset"]) == pytest.approx(float(truth[1]["offset"]), abs=0.002)
+    # The offset trades with the edge's height in the object frame (the rake tilts only
+    # +-0.25 rad): weakly determined, within its region and 6 mm.
+    assert float(fit.params["offset"]) == pytest.approx(float(truth[1]["offset"]), abs=0.006)
+    assert fit.in_region("offset", truth[1]["offset"])
     assert np.linalg.norm(fit.params["normal"]) == pytest.approx(1.0)
     assert fit.rms < 0.002 and fit.converged
 
@@ -163,6 +166,20 @@ def test_seeded_bootstrap_is_reproducible():
     a = fit_constraint("radius", poses, random_state=7).covariance["center"]
     b = fit_constraint("radius", poses, random_state=7).covariance["center"]
     np.testing.assert_array_equal(a, b)
+
+
+def test_frames_that_do_not_move_are_a_fit_error():
+    resting = poses_from_positions(np.tile([0.1, 0.2, 0.3], (50, 1)))
+    with pytest.raises(FitError, match="singular on these 50 frames"):
+        fit_constraint("radius", resting)
+
+
+def test_known_hinge_point_keeps_the_fit_exact():
+    modes, reference, truth = rake_modes()
+    free = fit_constraint("hinge", modes[2], keypoints=reference)
+    known = fit_constraint("hinge", modes[2], keypoints=reference, known={"c0": truth[2]["c0"]})
+    np.testing.assert_array_equal(known.params["c0"], truth[2]["c0"])
+    assert known.rms < 1.2 * free.rms and "c0" not in known.covariance
 
 
 @pytest.mark.parametrize(
