@@ -19,6 +19,7 @@ from contactlearn.control import (
     ConstraintAwareController,
     TrajectoryFollower,
 )
+from contactlearn.monitor import ContactMonitor
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
 from bench_online import (  # noqa: E402
@@ -189,6 +190,20 @@ def test_controller_never_raises_and_keeps_its_limits(samples):
         assert out.pose_target is not None and np.all(np.isfinite(out.pose_target))
         admittance = controller.admittance
         assert np.all(np.abs(admittance.velocity) <= admittance.velocity_limit)
+
+
+def test_controller_construction_errors():
+    model = cable_model()
+    with pytest.raises(ValueError, match="same model"):
+        ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=ContactMonitor(cable_model()))
+    euler = ContactMonitor(model, jacobian="euler")
+    with pytest.raises(ValueError, match="desired wrench needs jacobian='twist'"):
+        ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler)
+    ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler, desired_wrench=False)
+    with pytest.raises(ValueError, match=r"T_object_in_tcp: expected a finite \(4, 4\)"):
+        ConstraintAwareController(model, np.eye(3))
+    with pytest.raises(ValueError, match="approach_distance: expected a positive number"):
+        ConstraintAwareController(model, T_OBJECT_IN_TCP, approach_distance=0.0)
 
 
 def test_controller_waits_for_a_valid_pose_before_commanding():

@@ -318,6 +318,9 @@ class ConstraintAwareController:
         if self.monitor.model is not model:
             msg = "monitor: expected a ContactMonitor built on the same model"
             raise ValueError(msg)
+        if desired_wrench and self.monitor.jacobian != "twist":
+            msg = "monitor: the desired wrench needs jacobian='twist' (J.T lam a physical wrench)"
+            raise ValueError(msg)
         self.model = model
         T = np.array(T_object_in_tcp, dtype=np.float64)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
