@@ -1,9 +1,9 @@
 """Segmentation of the shared real demonstrations against the authors' stored labels.
 
 The labels only grade the result; the segmentation never sees them. Target (issue 2): the right
-number of modes and >= 90 % frame agreement on every file. The files that miss it are marked
-``xfail(strict=True)`` with the measured numbers, so that a fix shows up as an unexpected pass.
-Skips when the data are absent.
+number of modes and >= 90 % frame agreement on every file (measured: every count right, 92-100 %).
+The aim of 95 % is missed by the files marked ``xfail(strict=True)`` with the measured numbers,
+so that a fix shows up as an unexpected pass. Skips when the data are absent.
 """
 
 from __future__ import annotations
@@ -24,11 +24,6 @@ FILES = {  # file: number of modes in the authors' notes (data README)
     **{f"rake_take2_hinge_{i}": 3 for i in (1, 2)},
 }
 
-SHORTFALLS = {
-    "rake_5": "3 modes: a lowering of the rake along a vertical plane (1.8 s of frames, then a "
-    "2 s gap in the recording) counts as a contact",
-}
-
 
 def _load(data_dir, name):
     demo = Demonstration.from_csv(data_dir / "demos" / f"{name}.csv")
@@ -36,13 +31,29 @@ def _load(data_dir, name):
     return demo.t[kp.kept], kp, demo.labels[kp.kept]
 
 
-def _cases():
+BELOW_AIM = {
+    "plug_less_3": "93.5 %: contact starts 1.3 s early (8.5 s, labels 9.8 s): the plug settles "
+    "slowly onto a sphere its small sweep hardly determines",
+    "plug_threading_1": "93.9 %: the second sphere starts 0.9 s early (15.3 s, labels 16.2 s)",
+    "plug_threading_2": "92.2 %: the second sphere starts 1.5 s early (15.5 s, labels 17.0 s); "
+    "frames 15.5-17 s lie within ~1 mm of it",
+}
+
+
+def _aim_cases():
     for name in FILES:
-        marks = [pytest.mark.xfail(strict=True, reason=SHORTFALLS[name])] if name in SHORTFALLS else []
+        marks = [pytest.mark.xfail(strict=True, reason=BELOW_AIM[name])] if name in BELOW_AIM else []
         yield pytest.param(name, marks=marks, id=name)
 
 
-@pytest.mark.parametrize("name", list(_cases()))
+@pytest.mark.parametrize("name", list(_aim_cases()))
+def test_agreement_meets_the_aim(data_dir, name):
+    t, kp, reference = _load(data_dir, name)
+    seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)
+    assert np.mean(seg.labels == reference) >= 0.95
+
+
+@pytest.mark.parametrize("name", list(FILES))
 def test_modes_and_agreement_meet_the_target(data_dir, name):
     t, kp, reference = _load(data_dir, name)
     seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)

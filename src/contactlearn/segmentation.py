@@ -29,7 +29,8 @@
    ``n_modes="auto"`` scores each count M by its least cost plus ``M - 1`` times the cost of
    ``min_duration`` of motion in one DOF: an extra mode must explain at least that much motion
    that fewer modes cannot. A count is rejected (score ``inf``) when a constrained mode's
-   constraint explains less than ``min_explained`` of that mode's motion, or when two
+   constraint explains less than ``min_explained`` of that mode's motion or the mode is seen
+   for less than ``min_duration`` (gaps in the frames counted as at most ``max_gap``), or when two
    neighbouring modes are one contact (each one's constraint explaining that much of the
    other's). The least score wins. The GMM's projected weights are reported alongside.
 
@@ -71,6 +72,7 @@ __all__ = [
     "constraint_distances",
     "contiguous_labels",
     "motion_evidence",
+    "observed_time",
     "pose_features",
     "projected_weights",
     "segment",
@@ -159,6 +161,10 @@ class GMMSegmenter(BaseEstimator):
     break_time : float [s]
         A contact starts (walking back in time) or ends only where frames stop holding its
         constraint for this long; shorter lapses are vision glitches (a few camera frames).
+    max_gap : float [s]
+        A constrained mode must be *seen* for ``min_duration``: a gap in the frames (keypoints
+        lost by the camera or dropped by the rigid-fit gate) counts as at most this much, the
+        window over which motion is measured (``motion_window``).
 
     Attributes
     ----------
@@ -199,6 +205,7 @@ class GMMSegmenter(BaseEstimator):
         noise_factor: float = 3.0,
         noise_floor: float = 0.001,
         break_time: float = 0.2,
+        max_gap: float = 0.5,
     ) -> None:
         self.n_modes = n_modes
         self.max_modes = max_modes
@@ -216,6 +223,7 @@ class GMMSegmenter(BaseEstimator):
         self.noise_factor = noise_factor
         self.noise_floor = noise_floor
         self.break_time = break_time
+        self.max_gap = max_gap
 
     def fit(
         self,
@@ -310,6 +318,7 @@ class GMMSegmenter(BaseEstimator):
             tolerance=self.tolerance,
             min_duration=self.min_duration,
             min_frames=self.min_frames,
+            max_gap=self.max_gap,
         )
 
     def _refined(self, counts: list[int], frames: _Frames, pose_kind: PoseKind) -> dict[int, _Result]:
@@ -458,6 +467,7 @@ class _Frames:
     tolerance: float  # [m]
     min_duration: float  # [s]
     min_frames: int
+    max_gap: float  # [s]
 
 
 @dataclass(frozen=True)
@@ -736,6 +746,18 @@ def motion_evidence(
     return np.minimum(travel / scale, 1.0)
 
 
+def observed_time(t: ArrayLike, max_gap: float) -> float:
+    """How long some frames show the object [s]: their time span, each gap between
+    consecutive frames counted as at most ``max_gap`` [s] (nothing was seen in it).
+
+    Parameters
+    ----------
+    t : (N,) [s], increasing
+    max_gap : [s]
+    """
+    return float(np.sum(np.minimum(np.diff(np.asarray(t, dtype=np.float64)), max_gap)))
+
+
 def constraint_distances(cls: type[Constraint], params: Params, poses: ArrayLike) -> Array:
     """How far each frame is from a constraint: rms over its rows [m], (N,).
 
@@ -758,9 +780,12 @@ def _undescribed_dofs(constraint: type[Constraint], distances: Array, frames: _F
 
 
 def _plausible(fits: list[_ModeFit], labels: Labels, frames: _Frames, share: float) -> bool:
-    """Every constrained mode is explained by its constraint, and no two neighbouring modes are
-    one contact (each one's constraint explaining the other's frames)."""
+    """Every constrained mode is seen for ``min_duration`` (:func:`observed_time`) and explained
+    by its constraint, and no two neighbouring modes are one contact (each one's constraint
+    explaining the other's frames)."""
     masks = [labels == mode for mode in range(1, len(fits) + 1)]
+    if any(observed_time(frames.t[mask], frames.max_gap) < frames.min_duration for mask in masks):
+        return False
     if not all(_explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)):
         return False
     return not any(
