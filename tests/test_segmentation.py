@@ -18,8 +18,10 @@ from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import (
     GMMSegmenter,
     Segmentation,
+    _edge_of_run,
     contiguous_labels,
     motion_evidence,
+    observed_time,
     projected_weights,
     segment,
 )
@@ -117,12 +119,12 @@ def rake_demo(seed: int, seconds: float = 8.0, tilt_deg: float = 3.0):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_free_then_two_sphere_arcs(seed):
-    """3 modes found; >= 93 % agreement: the slack plug's last ~0.5 s of approach lies within
-    the 3 mm tolerance of the sphere, so contact starts up to ~35 frames early (seed 1)."""
+    """3 modes found; >= 94 % agreement (94.5-99.3 % measured): the hand settles slowly onto
+    the sphere, and contact is taken to start where it has settled, up to 0.84 s late (seed 2)."""
     t, poses, truth = cable_demo(n_spheres=2, seed=seed)
     seg = segment(t, poses, pose_kind="position")
     assert seg.n_modes == 3
-    assert np.mean(seg.labels == truth) >= 0.93
+    assert np.mean(seg.labels == truth) >= 0.94
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -140,6 +142,23 @@ def test_free_then_line_on_plane(seed):
     assert segmenter.n_modes_ == 2
     assert segmenter.constraint_types_ == ["free", "line_on_plane"]
     assert np.mean(segmenter.labels_ == truth) >= 0.95
+
+
+def test_observed_time_counts_each_gap_up_to_max_gap():
+    """What rejects rake_5's lowering (1.8 s seen, then a 2 s gap) as a contact; see
+    test_real_segmentation."""
+    assert observed_time([0.0, 0.1, 0.2, 2.2, 2.3], 0.5) == pytest.approx(0.8)
+    assert observed_time([0.0, 0.1, 0.2, 2.2, 2.3], np.inf) == pytest.approx(2.3)
+
+
+def test_a_run_of_frames_ends_at_a_break_not_at_a_glitch():
+    t = np.arange(20) * 0.04  # 25 Hz
+    holds = np.ones(20, dtype=bool)
+    holds[[12, 13]] = False  # a 0.08 s glitch
+    holds[2:9] = False  # a 0.24 s break
+    assert _edge_of_run(holds, 19, -1, t, 0.2) == 9
+    assert _edge_of_run(holds, 9, +1, t, 0.2) == 19
+    assert _edge_of_run(holds, 19, -1, t, 0.04) == 14
 
 
 def test_given_number_of_modes_is_kept_and_scored_alone():
