@@ -526,8 +526,7 @@ class TaskSettings:
 
     force_threshold [N] and window [samples]: the monitor's free-space rule; alpha and
     alpha_next [N]: the desired force keeping the contact and approaching the next one;
-    hysteresis: the monitor's switching margin between constrained modes (a fraction of |F|);
-    rotational_damping [N m s/rad]: of the admittance (None: critical, 2 N m s/rad).
+    hysteresis: the monitor's switching margin between constrained modes (a fraction of |F|).
     """
 
     force_threshold: float
@@ -536,7 +535,6 @@ class TaskSettings:
     alpha_next: float
     perturbations: tuple[PerturbationPlan, ...]
     hysteresis: float = 0.1
-    rotational_damping: float | None = None
 
 
 #: Where these differ from the paper's (cable: 6 N, 8 samples, alpha 12 N, alpha_next 6 N;
@@ -553,9 +551,7 @@ class TaskSettings:
 #: - rake threshold 2.5 N, window 25 samples (50 ms): replaying the demonstration the robot
 #:   accelerates the rake so that the sensor reads up to 2 N of inertia in free space, and the
 #:   edge bounces on touching down; alpha 10 N: at 4 N the edge lifts off the table where the
-#:   stroke turns and rolls; rotational damping 15 N m s/rad: the rake is held 30 cm behind its
-#:   edge, so the desired force's torque at the TCP (up to 1.6 N m, switching with the mode)
-#:   swings a critically damped (2 N m s/rad) wrist at its 1 rad/s limit.
+#:   stroke turns and rolls.
 TASKS: dict[str, TaskSettings] = {
     "cable": TaskSettings(6.0, 50, 20.0, 8.0, CABLE_PERTURBATIONS, hysteresis=0.03),
     "rake": TaskSettings(2.5, 25, 10.0, 6.0, RAKE_PERTURBATIONS),
@@ -723,7 +719,6 @@ def _controller(
         desired_wrench=desired_force,
         advance_timeout=demonstrated_frame_interval(model),
         monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
-        admittance=_admittance(settings),
     )
     controller.follower = OnwardFollower(controller.follower, model)
     return controller
@@ -739,18 +734,6 @@ def demonstrated_frame_interval(model: TaskModel) -> float:
     """
     steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
     return float(np.median(steps[steps > 0]))
-
-
-def _admittance(settings: TaskSettings) -> Any:
-    """The paper's stiffness, critically damped; rotations damped more where a task says so."""
-    from ..control import AdmittanceController
-
-    default = AdmittanceController()
-    if settings.rotational_damping is None:
-        return default
-    damping = default.damping.copy()
-    damping[3:] = settings.rotational_damping
-    return AdmittanceController(damping=damping)
 
 
 class OnwardFollower:
