@@ -13,6 +13,8 @@ simulation, fitting, two closed-loop episodes (with F_d and the F_d = 0 ablation
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import statistics
 import tempfile
@@ -25,7 +27,7 @@ TARGET_S = 180.0
 def _demo_seconds(task: str, seed: int) -> float:
     from contactlearn.cli import main
 
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()):
         start = time.perf_counter()
         status = main(["demo", "--task", task, "--seed", str(seed), "-o", out])
         elapsed = time.perf_counter() - start
