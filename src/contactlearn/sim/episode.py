@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from ..geometry import wrench_tcp_to_object
 from ..model import TaskModel
-from .ground_truth import geometry_errors
+from .ground_truth import TAUT_TOLERANCE, geometry_errors
 from .robot import CableEnv, Observation, SimEnv
 
 PerturbationKind = Literal["unhook", "push", "slip", "lift"]
@@ -108,7 +108,8 @@ class PerturbationPlan:
     """When and how to disturb an episode.
 
     ``kind`` (see :class:`Perturbation`) starts once the true mode has been ``mode`` for
-    ``delay`` [s] without a break, counted from the end of the previous perturbation, and lasts
+    ``delay`` [s] without a break, counted from the end of the previous perturbation, and the
+    object is at least ``travel`` [m] from where it was when that stretch began; it lasts
     ``duration`` [s]; ``size`` [m] as in :class:`Perturbation`.
     """
 
@@ -117,19 +118,23 @@ class PerturbationPlan:
     delay: float
     duration: float
     size: float = 0.0
+    travel: float = 0.0
 
 
 #: The paper's disturbances of the cable task: pushed 20 cm off the path while taut around
-#: pivot 0, unhooked from pivot 1 for a second, the cable slipping 1.5 cm through its clamp.
+#: pivot 0, unhooked from pivot 1 for a second while working around it, the cable slipping
+#: 1.5 cm through its clamp. The unhooking waits until the plug is 5 cm from where the cable
+#: hooked: there pivot 0, pivot 1 and the plug are in line, and the two taut modes load the
+#: plug alike (the paper's ambiguous case), so no monitor can tell them apart.
 CABLE_PERTURBATIONS = (
-    PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
-    PerturbationPlan("unhook", mode=2, delay=1.5, duration=1.0),
-    PerturbationPlan("slip", mode=2, delay=1.5, duration=0.3, size=0.015),
+    PerturbationPlan("push", mode=1, delay=2.0, duration=2.0, size=0.20),
+    PerturbationPlan("unhook", mode=2, delay=1.0, duration=1.0, travel=0.05),
+    PerturbationPlan("slip", mode=2, delay=1.0, duration=0.3, size=0.015),
 )
-#: The rake task: pushed 20 cm sideways along the table, then lifted 5 cm off it.
+#: The rake task: pushed 20 cm sideways along the table, then (once back) lifted 5 cm off it.
 RAKE_PERTURBATIONS = (
-    PerturbationPlan("push", mode=1, delay=2.0, duration=1.0, size=0.20),
-    PerturbationPlan("lift", mode=1, delay=1.5, duration=1.0, size=0.05),
+    PerturbationPlan("push", mode=1, delay=2.0, duration=2.0, size=0.20),
+    PerturbationPlan("lift", mode=1, delay=4.0, duration=1.0, size=0.05),
 )
 #: Stiffness [N/m] the pushes work against (the paper's admittance stiffness in x, y and z):
 #: a push of ``size`` pulls with ``size`` times it.
@@ -137,8 +142,8 @@ PUSH_STIFFNESS = (250.0, 250.0, 550.0)
 #: Pushes rise and fall over this time [s] (a hand, not a hammer).
 PUSH_RAMP = 0.15
 #: The cable drops onto pivot 1 when the route over it is at most this much longer [m] (the
-#: plug within about 8 mm of the line through the pivots).
-HOOK_SLACK = 0.0005
+#: plug within about 12 mm of the line through the pivots).
+HOOK_SLACK = 0.001
 
 
 def run_episode(
@@ -205,6 +210,7 @@ class _Schedule:
         self.events: list[Perturbation] = []
         self._active: PerturbationPlan | None = None
         self._since: float | None = None  # when the awaited mode began
+        self._origin = np.zeros(3)  # where the object was then
         self._push = np.zeros(3)
 
     @property
@@ -223,11 +229,14 @@ class _Schedule:
 
     def _await(self, obs: Observation) -> None:
         plan = self.plans[0]
+        position = obs.T_object_in_base[:3, 3]
         if obs.truth.mode_index != plan.mode:
             self._since = None
             return
-        self._since = obs.t if self._since is None else self._since
-        if obs.t - self._since >= plan.delay:
+        if self._since is None:
+            self._since, self._origin = obs.t, position.copy()
+        moved = np.linalg.norm(position - self._origin) >= plan.travel
+        if obs.t - self._since >= plan.delay and moved:
             self.plans.pop(0)
             self._active, self._since = plan, None
             self.events.append(Perturbation(plan.kind, obs.t, plan.duration, plan.size))
@@ -291,7 +300,8 @@ class _Hook:
 
     def update(self) -> None:
         straight, over_pivot1 = self.env.data.ten_length[self.routes]
-        if not self.env.hooked and over_pivot1 - straight < HOOK_SLACK:
+        fits = over_pivot1 - self.env.cable_limit < TAUT_TOLERANCE  # what set_hooked accepts
+        if not self.env.hooked and fits and over_pivot1 - straight < HOOK_SLACK:
             self.env.set_hooked(True)
 
 
@@ -334,21 +344,31 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
     -------
     dict
         ``detection_accuracy`` (fraction of steps where the monitor's mode is the true one),
+        ``detection_accuracy_unperturbed`` (the same outside perturbations: a hand pushing or
+        lifting the object loads the wrist sensor like a contact, which no force-based monitor
+        can tell apart),
         ``transition_latency_ms`` (median delay from a true mode change to the monitor's, over
-        the changes it caught), ``missed_transitions``, ``task_success``, ``final_mode_held_s``,
+        the changes it caught), ``missed_transitions``, ``task_success`` (final mode held
+        :data:`FINAL_HOLD`, see :func:`final_mode_held`; end within :data:`PATH_TOLERANCE` of
+        the demonstration's; every perturbation recovered), ``final_mode_held_s``,
         ``end_error_cm``, ``max_force_n``, ``force_p99_n`` (the 99th percentile of the force
         norm, which a single impact does not move), ``episode_s``, and per perturbation its
-        ``max_offset_cm`` from the path and ``recovery_s`` (``None``: never recovered).
+        ``max_offset_cm`` from the path, ``displacement_cm`` from where it began and
+        ``recovery_s`` (``None``: never recovered).
     """
     latencies = transition_latencies(log.t, log.true_mode, log.mode)
     recoveries = [recovery_time(log, p) for p in log.perturbations]
-    held = final_mode_held(log.t, log.true_mode, n_modes - 1)
+    held = final_mode_held(log.t, log.true_mode, log.mode, n_modes - 1)
     end_error = float(np.linalg.norm(log.positions[-1] - log.end_target))
     success = held >= FINAL_HOLD and end_error <= PATH_TOLERANCE and None not in recoveries
     caught = [x for x in latencies if x is not None]
     force = np.linalg.norm(log.wrench[:, :3], axis=1)
+    disturbed = np.zeros(len(log.t), dtype=bool)
+    for p in log.perturbations:
+        disturbed |= (log.t >= p.start) & (log.t <= p.end)
     return {
         "detection_accuracy": float(np.mean(log.mode == log.true_mode)),
+        "detection_accuracy_unperturbed": float(np.mean((log.mode == log.true_mode)[~disturbed])),
         "transition_latency_ms": float(np.median(caught) * 1e3) if caught else None,
         "missed_transitions": latencies.count(None),
         "task_success": bool(success),
@@ -364,11 +384,21 @@ def episode_metrics(log: EpisodeLog, *, n_modes: int) -> dict[str, object]:
                 "duration_s": p.duration,
                 "size_m": p.size,
                 "max_offset_cm": 100.0 * max_offset(log, p),
+                "displacement_cm": 100.0 * displacement(log, p),
                 "recovery_s": r,
             }
             for p, r in zip(log.perturbations, recoveries, strict=True)
         ],
     }
+
+
+def displacement(log: EpisodeLog, perturbation: Perturbation) -> float:
+    """Largest distance [m] of the object from where it was when ``perturbation`` began."""
+    during = (log.t >= perturbation.start) & (log.t <= perturbation.end)
+    if not during.any():
+        return 0.0
+    positions = log.positions[during]
+    return float(np.linalg.norm(positions - positions[0], axis=1).max())
 
 
 def max_offset(log: EpisodeLog, perturbation: Perturbation) -> float:
@@ -396,11 +426,18 @@ def transition_latencies(
     return out
 
 
-def final_mode_held(t: NDArray[np.float64], true_mode: NDArray[np.int64], final: int) -> float:
-    """How long [s] the episode ends in mode ``final`` without leaving it."""
-    if true_mode[-1] != final:
+def final_mode_held(
+    t: NDArray[np.float64], true_mode: NDArray[np.int64], mode: NDArray[np.int64], final: int
+) -> float:
+    """How long [s] the episode ends in mode ``final``, truly and as the monitor sees it.
+
+    Both count: a robot that sits where the last mode's geometry holds without knowing it
+    (e.g. a cable lying taut over its pivot with no tension) has not done the task.
+    """
+    there = (true_mode == final) & (mode == final)
+    if not there[-1]:
         return 0.0
-    left = np.flatnonzero(true_mode != final)
+    left = np.flatnonzero(~there)
     start = left[-1] + 1 if len(left) else 0
     return float(t[-1] - t[start])
 
@@ -488,7 +525,9 @@ class TaskSettings:
     """The paper's online settings of a task and the perturbations it is tested with.
 
     force_threshold [N] and window [samples]: the monitor's free-space rule; alpha and
-    alpha_next [N]: the desired force keeping the contact and approaching the next one.
+    alpha_next [N]: the desired force keeping the contact and approaching the next one;
+    hysteresis: the monitor's switching margin between constrained modes (a fraction of |F|);
+    rotational_damping [N m s/rad]: of the admittance (None: critical, 2 N m s/rad).
     """
 
     force_threshold: float
@@ -496,11 +535,30 @@ class TaskSettings:
     alpha: float
     alpha_next: float
     perturbations: tuple[PerturbationPlan, ...]
+    hysteresis: float = 0.1
+    rotational_damping: float | None = None
 
 
+#: Where these differ from the paper's (cable: 6 N, 8 samples, alpha 12 N, alpha_next 6 N;
+#: rake: 1.4 N, 6 samples, 4 N, 6 N), the simulation needs it:
+#:
+#: - cable window 50 samples (0.1 s): the simulated cable is near-rigid (0.5 mm at 600 N), so a
+#:   robot reaching it taut bounces off for up to 0.1 s; with 8 samples every bounce reads as
+#:   free space and sends the follower back to the free-space demonstration;
+#: - cable alpha_next 8 N: the approach term must beat the 6 N free-space threshold to make the
+#:   contact it approaches; alpha 20 N: in the taut mode the approach term toward pivot 1
+#:   (8 N) pulls against the cable, and the tension must stay well above 6 N;
+#: - cable hysteresis 0.03: where the cable hooks, the two taut modes load the plug almost alike,
+#:   and the monitor should follow the plug as soon as their residuals part;
+#: - rake threshold 2.5 N, window 25 samples (50 ms): replaying the demonstration the robot
+#:   accelerates the rake so that the sensor reads up to 2 N of inertia in free space, and the
+#:   edge bounces on touching down; alpha 10 N: at 4 N the edge lifts off the table where the
+#:   stroke turns and rolls; rotational damping 15 N m s/rad: the rake is held 30 cm behind its
+#:   edge, so the desired force's torque at the TCP (up to 1.6 N m, switching with the mode)
+#:   swings a critically damped (2 N m s/rad) wrist at its 1 rad/s limit.
 TASKS: dict[str, TaskSettings] = {
-    "cable": TaskSettings(6.0, 8, 20.0, 8.0, CABLE_PERTURBATIONS),
-    "rake": TaskSettings(1.4, 6, 4.0, 6.0, RAKE_PERTURBATIONS),
+    "cable": TaskSettings(6.0, 50, 20.0, 8.0, CABLE_PERTURBATIONS, hysteresis=0.03),
+    "rake": TaskSettings(2.5, 25, 10.0, 6.0, RAKE_PERTURBATIONS),
 }
 #: The controller variants compared: with the desired force F_d, and plain admittance (F_d = 0).
 VARIANTS = {"constraint_aware": True, "plain_admittance": False}
@@ -655,6 +713,7 @@ def _controller(
     model: TaskModel, T_model_in_tcp: NDArray[np.float64], settings: TaskSettings, *, desired_force: bool
 ) -> Any:
     from ..control import ConstraintAwareController
+    from ..monitor import ContactMonitor
 
     controller = ConstraintAwareController(
         model,
@@ -663,6 +722,8 @@ def _controller(
         alpha_next=settings.alpha_next,
         desired_wrench=desired_force,
         advance_timeout=demonstrated_frame_interval(model),
+        monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
+        admittance=_admittance(settings),
     )
     controller.follower = OnwardFollower(controller.follower, model)
     return controller
@@ -680,8 +741,21 @@ def demonstrated_frame_interval(model: TaskModel) -> float:
     return float(np.median(steps[steps > 0]))
 
 
+def _admittance(settings: TaskSettings) -> Any:
+    """The paper's stiffness, critically damped; rotations damped more where a task says so."""
+    from ..control import AdmittanceController
+
+    default = AdmittanceController()
+    if settings.rotational_damping is None:
+        return default
+    damping = default.damping.copy()
+    damping[3:] = settings.rotational_damping
+    return AdmittanceController(damping=damping)
+
+
 class OnwardFollower:
-    """A trajectory follower that, at the end of a mode's demonstration, goes on into the next.
+    """A trajectory follower that goes on into the next mode's demonstration at the end of one,
+    and enters a demonstration at its earliest pose near the object.
 
     The wrapped follower holds the last demonstrated pose of the current mode. But the next
     contact was made by moving on: the cable tautens or hooks, the rake touches down, only
@@ -691,6 +765,11 @@ class OnwardFollower:
     this follows the next mode's demonstration from its start until the monitor reports a
     mode other than the one whose end was reached.
 
+    On a mode change the wrapped follower targets the demonstrated pose closest to the object;
+    where a demonstration passes the same place twice (the cable's second sweep ends where it
+    began) that can be its end. This takes the earliest pose within the follower's advance
+    distance of the closest one instead, so the demonstration is replayed, not skipped.
+
     Parameters
     ----------
     inner : contactlearn.control.TrajectoryFollower
@@ -699,16 +778,21 @@ class OnwardFollower:
 
     def __init__(self, inner: Any, model: TaskModel) -> None:
         self.inner = inner
-        self._lengths = [len(mode.trajectory_poses) for mode in model.modes]
+        self._positions = [mode.trajectory_poses[:, :3, 3] for mode in model.modes]
         self._ahead_of: int | None = None
+        self._mode: int | None = None
 
     def target(self, mode: int, position: NDArray[np.float64], dt: float) -> Any:
         """Object target pose (4, 4) in base; see ``TrajectoryFollower.target``."""
         if self._ahead_of == mode:
             return self.inner.target(mode + 1, position, dt)
         self._ahead_of = None
+        if mode != self._mode and 0 <= mode:
+            self.inner.target(mode, position, 0.0)  # enter the mode (closest pose) ...
+            self.inner.index = self._earliest_near(mode, position)  # ... earliest near it
+        self._mode = mode
         pose = self.inner.target(mode, position, dt)
-        if 0 <= mode < len(self._lengths) - 1 and self._at_end(mode):
+        if 0 <= mode < len(self._positions) - 1 and self._at_end(mode):
             self._ahead_of = mode
             self.inner.target(mode + 1, position, dt)
             self.inner.index = 0  # the demonstration went on from the next mode's start
@@ -717,10 +801,14 @@ class OnwardFollower:
     @property
     def finished(self) -> bool:
         """Whether the target is the last demonstrated pose of the last mode."""
-        return self._at_end(len(self._lengths) - 1)
+        return self._at_end(len(self._positions) - 1)
 
     def _at_end(self, mode: int) -> bool:
-        return self.inner.mode == mode and self.inner.index == self._lengths[mode] - 1
+        return self.inner.mode == mode and self.inner.index == len(self._positions[mode]) - 1
+
+    def _earliest_near(self, mode: int, position: NDArray[np.float64]) -> int:
+        distance = np.linalg.norm(self._positions[mode] - position, axis=1)
+        return int(np.argmax(distance <= distance.min() + self.inner.advance_distance))
 
 
 def metrics_document(run: DemoRun, *, wall_s: float | None = None) -> dict[str, Any]:
