@@ -2,8 +2,6 @@
 trajectory following, and a closed loop against a simulated cable."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,9 +18,7 @@ from contactlearn.control import (
     TrajectoryFollower,
 )
 from contactlearn.monitor import ContactMonitor
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-from bench_online import (  # noqa: E402
+from contactlearn.synthetic import (
     CABLE_PIVOT_0,
     CABLE_PIVOT_1,
     CABLE_RADIUS_0,

@@ -2,8 +2,6 @@
 differences, modes on synthetic cable and rake streams, and safe handling of bad input."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,9 +15,7 @@ from contactlearn.constraints import get_constraint
 from contactlearn.errors import ModelFormatError
 from contactlearn.model import Mode, TaskModel
 from contactlearn.monitor import ContactMonitor
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-from bench_online import (  # noqa: E402
+from contactlearn.synthetic import (
     CABLE_PIVOT_0,
     CABLE_PIVOT_1,
     cable_model,

@@ -14,9 +14,13 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .model import TaskModel
+    from .synthetic import Stream
 
 Result = dict[str, Any]
 
@@ -92,10 +96,218 @@ def bench_fit_scaling(sizes: tuple[int, ...] = (1_000, 10_000, 100_000), *, repe
     return {"radius_fit_s_by_frames": out}
 
 
+# --- online: monitor, controller, offline residuals ------------------------------------------
+
+def _median_us(function, arguments, repeats: int = 3) -> float:
+    """Median wall time [us] of ``function(*a)`` over every ``a`` in ``arguments``."""
+    samples = []
+    clock = time.perf_counter_ns
+    for _ in range(repeats):
+        for args in arguments:
+            start = clock()
+            function(*args)
+            samples.append(clock() - start)
+    return float(np.median(samples)) / 1e3
+
+
+def bench_update(model: TaskModel, stream: Stream, jacobian: str = "twist") -> float:
+    from .monitor import ContactMonitor
+
+    monitor = ContactMonitor(model, jacobian=jacobian)
+    pairs = list(zip(stream.poses, stream.wrenches, strict=True))
+    return _median_us(monitor.update, pairs)
+
+
+def bench_batch(model: TaskModel, stream: Stream, *, size: int = 200_000) -> float:
+    """Samples per second of ``residuals_batch`` over ``size`` samples (median of 3)."""
+    from .monitor import ContactMonitor
+
+    monitor = ContactMonitor(model)
+    repeat = -(-size // len(stream.t))
+    poses = np.tile(stream.poses, (repeat, 1, 1))[:size]
+    wrenches = np.tile(stream.wrenches, (repeat, 1))[:size]
+    monitor.residuals_batch(poses[:10], wrenches[:10])
+    seconds = []
+    for _ in range(3):
+        start = time.perf_counter()
+        monitor.residuals_batch(poses, wrenches)
+        seconds.append(time.perf_counter() - start)
+    return size / float(np.median(seconds))
+
+
+def bench_controller(model: TaskModel, stream: Stream) -> float:
+    from .control import ConstraintAwareController
+    from .geometry import invert_pose, pose_from_rotation_translation, wrench_object_to_tcp
+    from .synthetic import RATE
+
+    T_object_in_tcp = pose_from_rotation_translation(np.eye(3), [0.0, 0.0, 0.1])
+    T_tcp = stream.poses @ invert_pose(T_object_in_tcp)
+    wrench_tcp = wrench_object_to_tcp(stream.wrenches, T_tcp, T_object_in_tcp)
+    controller = ConstraintAwareController(model, T_object_in_tcp)
+    steps = [(T, w, 1.0 / RATE) for T, w in zip(T_tcp, wrench_tcp, strict=True)]
+    return _median_us(controller.step, steps)
+
+
+def bench_online() -> dict[str, float]:
+    """Medians on this machine: update [us] per model, controller step [us], batch [samples/s].
+
+    Targets (issue 3): update <= 20 us (3-mode cable model) and <= 30 us (3-mode rake model), a
+    controller step <= 100 us, offline residuals >= 200k samples/s.
+    """
+    from .synthetic import cable_model, cable_stream, rake_model, rake_stream
+
+    cable, rake = cable_model(), rake_model()
+    cable_samples, rake_samples = cable_stream(), rake_stream()
+    return {
+        "monitor_update_cable_us": bench_update(cable, cable_samples),
+        "monitor_update_rake_us": bench_update(rake, rake_samples),
+        "monitor_update_rake_euler_jacobian_us": bench_update(rake, rake_samples, "euler"),
+        "controller_step_cable_us": bench_controller(cable, cable_samples),
+        "controller_step_rake_us": bench_controller(rake, rake_samples),
+        "residuals_batch_rake_samples_per_s": bench_batch(rake, rake_samples),
+        "residuals_batch_cable_samples_per_s": bench_batch(cable, cable_samples),
+    }
+
+
+# --- replay of the shared recording ---------------------------------------------------------
+
+BAG = "bags/cable_threading_online.bag"
+RESIDUAL_SAMPLES = 200_000  # the recording tiled to this many samples for the throughput
+
+
+def _replay_model() -> TaskModel:
+    """Three modes as in the cable task: free space, taut around the measured back pivot, taut
+    around a front pivot (placed by hand; the speed does not depend on where)."""
+
+    def mode(name: str, kind: str, params: dict) -> dict:
+        fit = {"n_frames": 1, "rms": 0.0, "max": 0.0, "converged": True}
+        trajectory = {"t": [0.0], "poses": [np.eye(4).tolist()]}
+        return {
+            "name": name,
+            "constraint": {"type": kind, "params": params},
+            "fit": fit,
+            "trajectory": trajectory,
+        }
+
+    back = {"center": [-0.31187662, -0.36479221, -0.03707742], "radius": 0.28}
+    front = {"center": [0.05, -0.40, -0.04], "radius": 0.25}
+    from .model import TaskModel
+
+    return TaskModel.from_dict(
+        {
+            "format": "contactlearn.task",
+            "version": 1,
+            "pose_kind": "position",
+            "monitor": {"force_threshold": 6.0, "window": 8},
+            "modes": [
+                mode("free_space", "free", {}),
+                mode("radius_1", "radius", back),
+                mode("radius_2", "radius", front),
+            ],
+        }
+    )
+
+
+def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
+    """Median times over ``repeats`` runs on the shared cable bag (1774 wrench messages).
+
+    Returns
+    -------
+    dict
+        ``read_s`` (bag to aligned arrays), ``replay_s`` and ``replay_us_per_sample`` (monitor
+        ``update`` per message, object pose and wrench transform included),
+        ``residuals_samples_per_s`` (``ContactMonitor.residuals_batch`` over the recording tiled
+        to 200k samples), ``n_samples``; or ``skipped`` with the reason.
+    """
+    from .bags import load_object_to_tcp, read_wrench_recording, replay_recording
+    from .geometry import wrench_tcp_to_object
+    from .monitor import ContactMonitor
+
+    data = data_dir()
+    if data is None or not (data / BAG).exists():
+        return {"skipped": f"shared data absent ({BAG})"}
+    bag = data / BAG
+    T_object_in_tcp = load_object_to_tcp(f"{data / 'object_to_tcp.json'}:cable")
+    model = _replay_model()
+    recording = read_wrench_recording(bag)
+    read_s = median_time(lambda: read_wrench_recording(bag), repeats=repeats)
+    replay_s = median_time(lambda: replay_recording(recording, model, T_object_in_tcp), repeats=repeats)
+
+    tiles = -(-RESIDUAL_SAMPLES // len(recording))
+    T_tcp = np.tile(recording.T_tcp_in_base, (tiles, 1, 1))[:RESIDUAL_SAMPLES]
+    wrench_tcp = np.tile(recording.wrench_tcp, (tiles, 1))[:RESIDUAL_SAMPLES]
+    poses = T_tcp @ T_object_in_tcp
+    wrenches = wrench_tcp_to_object(wrench_tcp, T_tcp, T_object_in_tcp)
+    monitor = ContactMonitor(model)
+    residual_s = median_time(lambda: monitor.residuals_batch(poses, wrenches), repeats=repeats)
+    return {
+        "n_samples": len(recording),
+        "read_s": read_s,
+        "replay_s": replay_s,
+        "replay_us_per_sample": replay_s / len(recording) * 1e6,
+        "residuals_samples_per_s": RESIDUAL_SAMPLES / residual_s,
+    }
+
+
+# --- simulation ------------------------------------------------------------------------------
+
+SIM_TASKS = ("cable", "rake")
+ROBOT_STEPS = 2000  # 4 s of simulated time
+
+
+def _robot_steps(task: str) -> Callable[[], None]:
+    """A run of ``ROBOT_STEPS`` steps of the robot holding its start pose (observation included)."""
+    from .sim import make_env
+
+    env = make_env(task)
+
+    def run() -> None:
+        env.reset()
+        target = env.T_tcp_home
+        for _ in range(ROBOT_STEPS):
+            env.step(target)
+
+    return run
+
+
+def bench_sim(*, repeats: int = 3) -> dict[str, float | str]:
+    """Median times over ``repeats`` runs, per task.
+
+    Returns
+    -------
+    dict
+        ``<task>_steps_per_s`` (robot ``step`` with its observation: wrench, poses, ground
+        truth), ``<task>_realtime_factor`` (simulated / wall time), ``<task>_demo_s`` (wall
+        time of ``record_demonstration``) and ``<task>_demo_sim_s`` (its simulated length);
+        or ``skipped`` with the reason.
+    """
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return {"skipped": "mujoco not installed (the [sim] extra)"}
+    from .sim import TIMESTEP, make_env, record_demonstration
+
+    result: dict[str, float | str] = {}
+    for task in SIM_TASKS:
+        step_s = median_time(_robot_steps(task), repeats=repeats)
+        demo_s = median_time(lambda task=task: record_demonstration(make_env(task)), repeats=repeats)
+        demo = record_demonstration(make_env(task))
+        result[f"{task}_steps_per_s"] = ROBOT_STEPS / step_s
+        result[f"{task}_realtime_factor"] = ROBOT_STEPS * TIMESTEP / step_s
+        result[f"{task}_demo_s"] = demo_s
+        result[f"{task}_demo_sim_s"] = float(demo.t[-1])
+    return result
+
+
 def run_all() -> Result:
-    """Every benchmark that exists, by section."""
-    results: Result = {"fit": bench_fit(), "fit_scaling": bench_fit_scaling()}
-    return results
+    """Every benchmark, by section (a section that cannot run says why)."""
+    return {
+        "fit": bench_fit(),
+        "fit_scaling": bench_fit_scaling(),
+        "online": bench_online(),
+        "replay": bench_replay(),
+        "sim": bench_sim(),
+    }
 
 
 def format_results(results: Result, indent: str = "") -> str:

@@ -1,8 +1,11 @@
-"""Synthetic demonstrations with known geometry, for tests, benchmarks and a first try.
+"""Synthetic data with known geometry, for tests, benchmarks and a first try.
 
-Each generator returns the demonstration (keypoints with seeded noise, labels = the true
-segment) and the true constraint parameters per mode, in the layout of
-:mod:`contactlearn.constraints.types`.
+- Demonstrations (:func:`cable_demo`, :func:`rake_demo`): keypoints with seeded noise, labels =
+  the true segment, and the true constraint parameters per mode, in the layout of
+  :mod:`contactlearn.constraints.types`.
+- Online streams (:func:`cable_model` / :func:`cable_stream`, :func:`rake_model` /
+  :func:`rake_stream`): a task model built from known geometry and a 500 Hz stream of object
+  poses and external wrenches generated from it, for the monitor and the controller.
 """
 
 from __future__ import annotations
@@ -11,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from .demo import Demonstration
-from .geometry import pose_from_rotation_translation, transform_points
+from .geometry import pose_from_rotation_translation, poses_from_positions, transform_points
+from .model import Mode, TaskModel
 
 Array = NDArray[np.float64]
 
@@ -172,3 +176,155 @@ def _free_poses(end: Array, count: int, rng: np.random.Generator) -> Array:
     turn = Rotation.from_rotvec(rotvec)
     R = (turn * Rotation.from_matrix(end[:3, :3])).as_matrix()
     return pose_from_rotation_translation(R, positions)
+
+
+# --- online streams: models with poses and wrenches at the loop rate -------------------------
+
+RATE = 500.0  # [Hz] control loop
+CABLE_PIVOT_0 = np.array([-0.31187662, -0.36479221, -0.03707742])  # the paper's back pivot
+CABLE_RADIUS_0, CABLE_RADIUS_1 = 0.28, 0.14
+CABLE_HOOK_DIRECTION = np.array([0.55, 0.55, 0.63]) / np.linalg.norm([0.55, 0.55, 0.63])
+#: The front pivot sits on the taut cable, 0.14 m from the back one: at the hook point the two
+#: force directions coincide (the paper's ambiguous case).
+CABLE_PIVOT_1 = CABLE_PIVOT_0 + (CABLE_RADIUS_0 - CABLE_RADIUS_1) * CABLE_HOOK_DIRECTION
+RAKE_EDGE = np.array([[-0.15, 0.0, -0.05], [0.15, 0.0, -0.05]])  # head edge, object frame [m]
+RAKE_BORDER_Y = 0.4  # [m] the raised border's face, base frame; table at z = 0
+
+
+@dataclass(frozen=True)
+class Stream:
+    """A synthetic recording: time, object poses, external wrench on the object, true mode."""
+
+    t: np.ndarray  # (N,) [s]
+    poses: np.ndarray  # (N, 4, 4) object in base
+    wrenches: np.ndarray  # (N, 6) [N, N m] at the object origin, base axes
+    modes: np.ndarray  # (N,) true mode index
+
+
+def _mode(name: str, kind: str, params: dict, poses: np.ndarray) -> Mode:
+    t = np.arange(len(poses)) / 20.0  # demonstrations at 20 Hz
+    params = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+    return Mode(name, kind, params, {"n_frames": len(poses)}, t, poses)
+
+
+def _sphere_arc(center: np.ndarray, radius: float, start: np.ndarray, end: np.ndarray, n: int):
+    """Positions (n, 3) on a sphere, along the great circle between two directions."""
+    key = Rotation.align_vectors([end], [start])[0]
+    steps = Slerp([0.0, 1.0], Rotation.concatenate([Rotation.identity(), key]))(
+        np.linspace(0.0, 1.0, n)
+    )
+    return center + radius * steps.apply(start)
+
+
+def _cable_paths(n_free: int, n_first: int, n_second: int) -> list[np.ndarray]:
+    """Positions of the plug: free approach, taut around pivot 0, taut around pivot 1."""
+    landing = np.array([0.2, 0.9, 0.35]) / np.linalg.norm([0.2, 0.9, 0.35])
+    second_end = Rotation.from_rotvec([0.0, 0.0, 1.2]).apply(CABLE_HOOK_DIRECTION)
+    first = _sphere_arc(CABLE_PIVOT_0, CABLE_RADIUS_0, landing, CABLE_HOOK_DIRECTION, n_first)
+    second = _sphere_arc(CABLE_PIVOT_1, CABLE_RADIUS_1, CABLE_HOOK_DIRECTION, second_end, n_second)
+    start = CABLE_PIVOT_0 + 0.8 * CABLE_RADIUS_0 * landing + np.array([0.0, 0.0, 0.05])
+    free = np.linspace(start, first[0], n_free)
+    return [free, first, second]
+
+
+def cable_model() -> TaskModel:
+    """Free space, radius around the back pivot (0.28 m), radius around the front (0.14 m)."""
+    free, first, second = (poses_from_positions(p) for p in _cable_paths(30, 60, 40))
+    modes = (
+        _mode("free_space", "free", {}, free),
+        _mode("radius_1", "radius", {"center": CABLE_PIVOT_0, "radius": CABLE_RADIUS_0}, first),
+        _mode("radius_2", "radius", {"center": CABLE_PIVOT_1, "radius": CABLE_RADIUS_1}, second),
+    )
+    return TaskModel(modes, pose_kind="position", monitor={"force_threshold": 6.0, "window": 8})
+
+
+def cable_stream(*, seed: int = 0, tension: float = 12.0, noise: float = 0.3) -> Stream:
+    """500 Hz samples: free space, then the taut cable pulling toward pivot 0, then pivot 1.
+
+    The cable's pull on the plug points from the plug to the pivot it wraps around.
+    """
+    rng = np.random.default_rng(seed)
+    paths = _cable_paths(300, 1000, 800)
+    wrenches, labels = [], []
+    pivots = [None, CABLE_PIVOT_0, CABLE_PIVOT_1]
+    for index, (path, pivot) in enumerate(zip(paths, pivots, strict=True)):
+        force = np.zeros_like(path)
+        if pivot is not None:
+            inward = pivot - path
+            force = tension * inward / np.linalg.norm(inward, axis=1, keepdims=True)
+        wrenches.append(np.hstack([force, np.zeros_like(force)]))
+        labels.append(np.full(len(path), index))
+    wrenches = np.vstack(wrenches)
+    wrenches[:, :3] += rng.normal(0.0, noise, (len(wrenches), 3))
+    poses = poses_from_positions(np.vstack(paths))
+    return Stream(np.arange(len(poses)) / RATE, poses, wrenches, np.concatenate(labels))
+
+
+def _rake_poses(midpoints: np.ndarray, yaw: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+    """Rake poses with the head edge's midpoint at ``midpoints`` (N, 3), edge along Rz(yaw) x,
+    head tilted by ``tilt`` [rad] about the edge."""
+    rotation = Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", tilt[:, None])
+    R = rotation.as_matrix()
+    edge_mid = RAKE_EDGE.mean(axis=0)
+    return pose_from_rotation_translation(R, midpoints - R @ edge_mid)
+
+
+def _rake_paths(n_free: int, n_line: int, n_hinge: int) -> list[np.ndarray]:
+    """Poses: free approach, edge sliding on the table to the border, tilting about the edge."""
+    y_touch = 0.1
+    free_mid = np.linspace([0.0, 0.0, 0.15], [0.0, y_touch, 0.0], n_free)
+    line_mid = np.linspace([0.0, y_touch, 0.0], [0.0, RAKE_BORDER_Y, 0.0], n_line)
+    hinge_mid = np.tile([0.0, RAKE_BORDER_Y, 0.0], (n_hinge, 1))
+    return [
+        _rake_poses(free_mid, np.full(n_free, 0.3), np.linspace(0.0, 0.1, n_free)),
+        _rake_poses(line_mid, np.linspace(0.3, 0.0, n_line), np.linspace(0.1, 0.2, n_line)),
+        _rake_poses(hinge_mid, np.zeros(n_hinge), np.linspace(0.2, 0.8, n_hinge)),
+    ]
+
+
+def rake_model() -> TaskModel:
+    """Free space, head edge on the table (line on plane z = 0), edge at the border (hinge)."""
+    free, line, hinge = _rake_paths(30, 60, 40)
+    border = RAKE_EDGE + np.array([0.0, RAKE_BORDER_Y, 0.05])  # edge points at the border
+    modes = (
+        _mode("free_space", "free", {}, free),
+        _mode(
+            "line_on_plane_1",
+            "line_on_plane",
+            {"normal": [0, 0, 1], "offset": 0.0, "p0": RAKE_EDGE[0], "p1": RAKE_EDGE[1]},
+            line,
+        ),
+        _mode(
+            "hinge_2",
+            "hinge",
+            {"p0": RAKE_EDGE[0], "p1": RAKE_EDGE[1], "c0": border[0], "c1": border[1]},
+            hinge,
+        ),
+    )
+    return TaskModel(modes, pose_kind="pose", monitor={"force_threshold": 1.4, "window": 6})
+
+
+def rake_stream(
+    *, seed: int = 0, press: float = 3.0, noise: float = 0.1, friction: float = 0.0
+) -> Stream:
+    """500 Hz samples of the rake: contact forces applied at the head edge's two end points.
+
+    On the table each end point is pushed up by ``press`` [N] (and dragged by ``friction``
+    times that against the sliding direction, -y); at the border it is also pushed back (-y)
+    by ``press``. Wrench = sum of the point forces, torques about the object origin.
+    """
+    rng = np.random.default_rng(seed)
+    paths = _rake_paths(300, 800, 800)
+    up, back = np.array([0.0, 0.0, press]), np.array([0.0, -press, 0.0])
+    point_forces = [np.zeros(3), up + friction * back, up + back]
+    wrenches, labels = [], []
+    for index, (poses, force) in enumerate(zip(paths, point_forces, strict=True)):
+        levers = np.einsum("nij,kj->nki", poses[:, :3, :3], RAKE_EDGE)  # (N, 2, 3)
+        torque = np.cross(levers, force).sum(axis=1)
+        wrenches.append(np.hstack([np.tile(2 * force, (len(poses), 1)), torque]))
+        labels.append(np.full(len(poses), index))
+    wrenches = np.vstack(wrenches)
+    wrenches[:, :3] += rng.normal(0.0, noise, (len(wrenches), 3))
+    wrenches[:, 3:] += rng.normal(0.0, 0.1 * noise, (len(wrenches), 3))
+    poses = np.vstack(paths)
+    return Stream(np.arange(len(poses)) / RATE, poses, wrenches, np.concatenate(labels))
