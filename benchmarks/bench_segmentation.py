@@ -4,6 +4,9 @@ Run: ``python benchmarks/bench_segmentation.py [DATA_DIR] [--repeat N]``. DATA_D
 ``$CONTACTLEARN_DATA`` or ``../shared/data`` beside the checkout. The stored labels serve only
 to evaluate; the segmentation never sees them. Times are medians of N runs of
 ``segment(..., n_modes="auto")`` on one demonstration (poses already recovered).
+
+``penalty x`` is how robust the count is: the range of factors on the per-mode penalty
+(``min_duration`` of motion in one DOF) over which the stored count still wins.
 """
 
 from __future__ import annotations
@@ -18,9 +21,10 @@ import numpy as np
 
 from contactlearn.demo import Demonstration
 from contactlearn.keypoints import poses_from_keypoints
-from contactlearn.segmentation import segment
+from contactlearn.segmentation import GMMSegmenter, segment
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+MIN_DURATION = GMMSegmenter().min_duration  # [s] the per-mode penalty's motion time
 
 
 def bench_file(path: Path, repeat: int) -> dict:
@@ -41,14 +45,31 @@ def bench_file(path: Path, repeat: int) -> dict:
         keypoints=kp.reference,
         refine=False,
     )
+    expected = int(reference.max()) + 1
     return {
         "file": path.stem,
         "modes": seg.n_modes,
-        "expected": int(reference.max()) + 1,
+        "expected": expected,
+        "penalty_range": penalty_range(seg.scores, expected, MIN_DURATION / np.median(np.diff(t))),
         "agreement": float(np.mean(seg.labels == reference)),
         "paper_agreement": float(np.mean(paper.labels == reference)),
         "time_ms": 1e3 * float(np.median(times)),
     }
+
+
+def penalty_range(scores: dict[int, float], right: int, penalty: float) -> tuple[float, float]:
+    """Factors f on the per-mode ``penalty`` (score = cost + (M - 1) f penalty) for which the
+    ``right`` count keeps the least score; rejected counts (inf) never win."""
+    cost = {m: s - (m - 1) * penalty for m, s in scores.items() if np.isfinite(s)}
+    if right not in cost:
+        return (np.nan, np.nan)
+    low = max(
+        [(cost[right] - c) / ((m - right) * penalty) for m, c in cost.items() if m > right], default=0.0
+    )
+    high = min(
+        [(c - cost[right]) / ((right - m) * penalty) for m, c in cost.items() if m < right], default=np.inf
+    )
+    return (max(low, 0.0), high)
 
 
 def run(data_dir: Path, repeat: int = 5) -> list[dict]:
@@ -66,18 +87,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no demonstrations under {args.data / 'demos'}", file=sys.stderr)
         return 1
     rows = run(args.data, args.repeat)
-    print(f"{'file':<24} {'modes':>7} {'agreement':>10} {'paper GMM':>10} {'time':>9}")
+    print(f"{'file':<24} {'modes':>7} {'agreement':>10} {'paper GMM':>10} {'time':>9} {'penalty x':>13}")
     for r in rows:
+        low, high = r["penalty_range"]
         print(
             f"{r['file']:<24} {r['modes']:>3} / {r['expected']:<2} {100 * r['agreement']:>9.1f}%"
-            f" {100 * r['paper_agreement']:>9.1f}% {r['time_ms']:>6.0f} ms"
+            f" {100 * r['paper_agreement']:>9.1f}% {r['time_ms']:>6.0f} ms {low:>6.2f}-{high:<5.2f}"
         )
     right = sum(r["modes"] == r["expected"] for r in rows)
     print(
         f"modes right on {right}/{len(rows)}; agreement min "
         f"{100 * min(r['agreement'] for r in rows):.1f}%, median "
         f"{100 * np.median([r['agreement'] for r in rows]):.1f}%; time median "
-        f"{np.median([r['time_ms'] for r in rows]):.0f} ms"
+        f"{np.median([r['time_ms'] for r in rows]):.0f} ms; every count right for penalty x "
+        f"{max(r['penalty_range'][0] for r in rows):.2f}-{min(r['penalty_range'][1] for r in rows):.2f}"
     )
     return 0
 

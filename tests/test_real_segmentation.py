@@ -32,11 +32,9 @@ def _load(data_dir, name):
 
 
 BELOW_AIM = {
-    "plug_less_3": "93.5 %: contact starts 1.3 s early (8.5 s, labels 9.8 s): the plug settles "
-    "slowly onto a sphere its small sweep hardly determines",
     "plug_threading_1": "93.9 %: the second sphere starts 0.9 s early (15.3 s, labels 16.2 s)",
-    "plug_threading_2": "92.2 %: the second sphere starts 1.5 s early (15.5 s, labels 17.0 s); "
-    "frames 15.5-17 s lie within ~1 mm of it",
+    "plug_threading_2": "92.2 %: the second sphere starts 1.5 s early (15.5 s, labels 17.0 s), "
+    "where the first, fitted to its mode, stops holding",
 }
 
 

@@ -37,8 +37,9 @@
 3. **Boundaries** (with ``refine``), placed the way a person labels: the first contact begins
    where its constraint, fitted without its first second (the approach), holds from then on;
    if the hand is still settling there (the paper's GMM, started from these modes, ends free
-   space later), up to ``approach_time`` later. A contact followed by another of as many DOFs
-   (a sphere after a sphere) lasts while its constraint holds.
+   space later), up to ``approach_time`` later; where the contact's frames move too little to
+   determine its constraint (``min_motion``), where free space ends. A contact followed by
+   another of as many DOFs (a sphere after a sphere) lasts while its constraint holds.
 """
 
 from __future__ import annotations
@@ -393,7 +394,10 @@ class GMMSegmenter(BaseEstimator):
         holding (:meth:`_holds`) without a break, walking back in time; if the free-space
         motion has not ended there, it begins where it ends (the first boundary of the paper's
         mixture started from these modes), but at most ``approach_time`` later: the fit cannot
-        tell the last of the approach from contact, the mixture sees the hand settle. A contact
+        tell the last of the approach from contact, the mixture sees the hand settle. When the
+        contact's fitted frames move less than ``min_motion`` (rms), they hardly determine its
+        constraint (any sphere fits a patch a few millimetres wide), so where it holds says
+        nothing: the contact then begins where the free-space motion ends. A contact
         followed by one that removes as many DOFs (one sphere, then another) lasts while its
         constraint holds: where both explain the frames, the earlier contact is kept.
         A tighter constraint (a hinge after a line on a plane) keeps its place.
@@ -404,18 +408,22 @@ class GMMSegmenter(BaseEstimator):
         classes = [get_constraint(name) for name in types[1:]]
         ends = starts[1:] + [len(labels)]
         gmm_start = _first_boundary(mixture.weights, self.min_frames)
-        holds, settled = self._holds(classes[0], starts[0], ends[0], frames)
-        approach = _edge_of_run(holds, settled, -1, frames.t, self.break_time)
-        latest = int(np.searchsorted(frames.t, frames.t[approach] + self.approach_time))
-        starts[0] = int(np.clip(gmm_start, approach, latest))
+        holds, fitted = self._holds(classes[0], starts[0], ends[0], frames)
+        if _spread(frames, fitted) < self.min_motion:  # its constraint is hardly determined
+            starts[0] = gmm_start
+        else:
+            approach = _edge_of_run(holds, int(np.argmax(fitted)), -1, frames.t, self.break_time)
+            latest = int(np.searchsorted(frames.t, frames.t[approach] + self.approach_time))
+            starts[0] = int(np.clip(gmm_start, approach, latest))
         for k in range(1, len(starts)):
             if classes[k].dof_removed == classes[k - 1].dof_removed:
                 holds, _ = self._holds(classes[k - 1], starts[k - 1], starts[k], frames)
                 starts[k] = _edge_of_run(holds, starts[k] - 1, +1, frames.t, self.break_time) + 1
         return _labels_from_boundaries(_clip_starts(starts, labels, frames), len(labels))
 
-    def _holds(self, cls: type[Constraint], start: int, end: int, frames: _Frames) -> tuple[Mask, int]:
-        """(N,) frames within noise of a constraint fitted to frames [start, end) less its approach.
+    def _holds(self, cls: type[Constraint], start: int, end: int, frames: _Frames) -> tuple[Mask, Mask]:
+        """(N,) frames within noise of a constraint fitted to frames [start, end) less its
+        approach, and (N,) the frames it was fitted to.
 
         The fit leaves out the first ``approach_time`` of the mode; the noise scale is the
         robust rms distance of the fitted frames, a frame holds within ``noise_factor`` times
@@ -431,7 +439,7 @@ class GMMSegmenter(BaseEstimator):
         rows = max(cls.n_rows, 1)
         noise = np.sqrt(np.median(distances[core] ** 2) * rows / chi2.ppf(0.5, rows))
         threshold = np.clip(self.noise_factor * noise, self.noise_floor, frames.tolerance)
-        return distances <= threshold, int(np.flatnonzero(core)[0])
+        return distances <= threshold, core
 
 
 @dataclass(frozen=True)
@@ -641,6 +649,13 @@ def _mixture_start(features: Array, labels: Labels, n_modes: int) -> dict[str, A
         "means_init": np.array([g.mean(axis=0) for g in groups]),
         "precisions_init": np.array([np.linalg.inv(np.cov(g.T) + ridge) for g in groups]),
     }
+
+
+def _spread(frames: _Frames, mask: Mask) -> float:
+    """Rms distance [m] of the object's points (keypoints, or origin) from their mean over
+    the frames of ``mask``."""
+    tracks = _point_tracks(frames.poses[mask], frames.keypoints)
+    return float(np.sqrt(np.mean(np.sum((tracks - tracks.mean(axis=1, keepdims=True)) ** 2, axis=2))))
 
 
 def _first_boundary(weights: Array, min_frames: int) -> int:
