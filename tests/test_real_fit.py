@@ -43,17 +43,10 @@ def _xfail(reason):
 
 
 COVERAGE = [
-    pytest.param(["plug_1"], id="plug_1"),
-    pytest.param(["plug_2"], id="plug_2", marks=_xfail("Mahalanobis^2 8.9 > 7.81")),
-    pytest.param(["plug_3"], id="plug_3"),
-    pytest.param(["plug_less_1"], id="plug_less_1", marks=_xfail("Mahalanobis^2 62")),
-    pytest.param(["plug_less_2"], id="plug_less_2"),
-    pytest.param(["plug_less_3"], id="plug_less_3"),
-    pytest.param(["plug_threading_1"], id="plug_threading_1", marks=_xfail("Mahalanobis^2 16")),
-    pytest.param(["plug_threading_2"], id="plug_threading_2"),
+    *[pytest.param([n], id=n) for n in PLUG + PLUG_LESS + THREADING],
     pytest.param(PLUG, id="plug_1-3"),
     pytest.param(PLUG_LESS, id="plug_less_1-3"),
-    pytest.param(THREADING, id="plug_threading_1-2", marks=_xfail("Mahalanobis^2 19")),
+    pytest.param(THREADING, id="plug_threading_1-2"),
 ]
 
 

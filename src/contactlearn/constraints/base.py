@@ -74,6 +74,20 @@ class Constraint(ABC):
         return ca.SX(0, 1)
 
     @classmethod
+    def to_chart(cls, params: Params, poses: Array) -> Array | None:
+        """Coordinates in which the fit's uncertainty is close to Gaussian, or None (use params).
+
+        ``poses`` (N, 4, 4) are the fitted frames. A type that defines a chart also defines
+        :meth:`from_chart`; the fit propagates its covariance through the chart by sampling.
+        """
+        return None
+
+    @classmethod
+    def from_chart(cls, charts: Array) -> Params:
+        """Chart coordinates (S, k) -> parameters, each (S, size); see :meth:`to_chart`."""
+        raise NotImplementedError
+
+    @classmethod
     def canonical(cls, params: Params) -> Params:
         """The same geometry in a unique form (e.g. a plane normal's sign); identity here."""
         return params

@@ -19,7 +19,8 @@ on an active set of the worst frames, repeated until no other frame exceeds the 
 
 Uncertainty: :func:`_covariance` -- a moving-block bootstrap over frames (and over demos when
 ``groups`` holds several), plus a systematic term for the part of the residual that is smooth in
-time (model or calibration error), counted once per demonstration.
+time (model or calibration error), counted once per demonstration; a type with a chart
+(``radius``: apex, normal, curvature) has it propagated through the chart (:func:`_through_chart`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ LENGTH_TOLERANCE = 0.01
 #: ... and a unit direction when its 95 % half-width is below this [rad] (about 2 degrees).
 DIRECTION_TOLERANCE = 0.035
 BOOTSTRAP_REPLICATES = 64
+CHART_SAMPLES = 4000
 ACTIVE_SLOTS = 16
 MAX_SQP_STEPS = 10
 #: The SQP stops when no parameter moves more than this [m, or unitless for a normal].
@@ -701,6 +703,8 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
     c_boot = np.atleast_2d(np.cov(steps.T))
     total = c_boot + c_sys
+    if not model.known and cls.to_chart(cls.unflatten(theta), poses) is not None:
+        total = _through_chart(cls, theta, poses, total, rng)
     out: dict[str, Array] = {}
     start = 0
     for param in cls.params:
@@ -709,6 +713,30 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
         out[param.name] = total[start : start + param.size, start : start + param.size]
         start += param.size
     return out, float(np.sqrt(white))
+
+
+def _through_chart(cls: type[Constraint], theta: Array, poses: Array, cov: Array,
+                   rng: np.random.Generator) -> Array:  # fmt: skip
+    """Covariance of the parameters when the chart coordinates, not theta, are Gaussian.
+
+    The covariance is carried to the chart by its Jacobian (central differences), sampled there
+    (``CHART_SAMPLES`` draws, seeded) and mapped back through the chart's exact inverse; the
+    result is the draws' covariance. For ``radius`` a curvature interval that reaches 0 (a
+    plane) makes the centre's covariance huge: the data do not bound the centre.
+    """
+    chart = cls.to_chart(cls.unflatten(theta), poses)
+    columns = []
+    for k in range(len(theta)):
+        step = np.zeros(len(theta))
+        step[k] = 1e-7 * max(1.0, abs(theta[k]))
+        plus = cls.to_chart(cls.unflatten(theta + step), poses)
+        minus = cls.to_chart(cls.unflatten(theta - step), poses)
+        columns.append((plus - minus) / (2 * step[k]))
+    G = np.column_stack(columns)
+    draws = rng.multivariate_normal(chart, G @ cov @ G.T, size=CHART_SAMPLES, method="eigh")
+    mapped = cls.from_chart(draws)
+    samples = np.column_stack([mapped[p.name].reshape(CHART_SAMPLES, p.size) for p in cls.params])
+    return np.atleast_2d(np.cov(samples.T))
 
 
 def _judge(cls: type[Constraint], covariance: dict[str, Array]) -> tuple[bool, str]:

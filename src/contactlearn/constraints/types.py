@@ -58,6 +58,26 @@ class Radius(Constraint):
         return RIDGE * theta["radius"] ** 2
 
     @classmethod
+    def to_chart(cls, params: Params, poses: Array) -> Array:
+        """(apex a (3), normal u (3), curvature k = 1/r) of the patch the frames cover.
+
+        a is the sphere's point towards the frames' centroid, u the unit normal there. The
+        residual is nearly linear in k for a small patch and k = 0 is a plane, so a patch that
+        cannot tell a sphere from a plane gets an unbounded centre instead of a false ellipsoid.
+        """
+        center, radius = params["center"], float(params["radius"])
+        u = poses[:, :3, 3].mean(axis=0) - center
+        u = u / np.linalg.norm(u)
+        return np.concatenate([center + radius * u, u, [1.0 / radius]])
+
+    @classmethod
+    def from_chart(cls, charts: Array) -> Params:
+        u = charts[:, 3:6] / np.linalg.norm(charts[:, 3:6], axis=1, keepdims=True)
+        k = charts[:, 6]
+        k = np.where(np.abs(k) < 1e-9, np.copysign(1e-9, k), k)
+        return {"center": charts[:, :3] - u / k[:, None], "radius": np.abs(1.0 / k)}
+
+    @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
         """Algebraic sphere fit: ``|p|^2 = 2 c.p + (r^2 - |c|^2)``, linear least squares."""
         p = poses[:, :3, 3]
