@@ -1,9 +1,8 @@
 """Segmentation of the shared real demonstrations against the authors' stored labels.
 
 The labels only grade the result; the segmentation never sees them. Target (issue 2): the right
-number of modes and >= 90 % frame agreement on every file (measured: every count right, 92-100 %).
-The aim of 95 % is missed by the files marked ``xfail(strict=True)`` with the measured numbers,
-so that a fix shows up as an unexpected pass. Skips when the data are absent.
+number of modes and >= 90 % frame agreement on every file, aim 95 % (measured: every count right,
+95.6-100 %). Skips when the data are absent.
 """
 
 from __future__ import annotations
@@ -31,20 +30,7 @@ def _load(data_dir, name):
     return demo.t[kp.kept], kp, demo.labels[kp.kept]
 
 
-BELOW_AIM = {
-    "plug_threading_1": "93.9 %: the second sphere starts 0.9 s early (15.3 s, labels 16.2 s)",
-    "plug_threading_2": "92.2 %: the second sphere starts 1.5 s early (15.5 s, labels 17.0 s), "
-    "where the first, fitted to its mode, stops holding",
-}
-
-
-def _aim_cases():
-    for name in FILES:
-        marks = [pytest.mark.xfail(strict=True, reason=BELOW_AIM[name])] if name in BELOW_AIM else []
-        yield pytest.param(name, marks=marks, id=name)
-
-
-@pytest.mark.parametrize("name", list(_aim_cases()))
+@pytest.mark.parametrize("name", list(FILES))
 def test_agreement_meets_the_aim(data_dir, name):
     t, kp, reference = _load(data_dir, name)
     seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)
@@ -61,7 +47,7 @@ def test_modes_and_agreement_meet_the_target(data_dir, name):
 
 @pytest.mark.parametrize("name", list(FILES))
 def test_given_the_count_every_file_meets_the_target(data_dir, name):
-    """92-100 % measured (plug_threading_2 the least)."""
+    """95.6-100 % measured."""
     t, kp, reference = _load(data_dir, name)
     seg = segment(t, kp.poses, n_modes=FILES[name], pose_kind=kp.pose_kind, keypoints=kp.reference)
     assert np.mean(seg.labels == reference) >= 0.90

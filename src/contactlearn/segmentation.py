@@ -39,7 +39,8 @@
    if the hand is still settling there (the paper's GMM, started from these modes, ends free
    space later), up to ``approach_time`` later; where the contact's frames move too little to
    determine its constraint (``min_motion``), where free space ends. A contact followed by
-   another of as many DOFs (a sphere after a sphere) lasts while its constraint holds.
+   another of as many DOFs (a sphere after a sphere) lasts while its constraint holds and
+   until the next one's holds.
 """
 
 from __future__ import annotations
@@ -399,8 +400,10 @@ class GMMSegmenter(BaseEstimator):
         constraint (any sphere fits a patch a few millimetres wide), so where it holds says
         nothing: the contact then begins where the free-space motion ends. A contact
         followed by one that removes as many DOFs (one sphere, then another) lasts while its
-        constraint holds: where both explain the frames, the earlier contact is kept.
-        A tighter constraint (a hinge after a line on a plane) keeps its place.
+        constraint holds, and the next begins where its own constraint, fitted from there on
+        without its approach, starts holding: the frames in between (the cable wrapping onto
+        the next pivot) stay with the earlier contact, as where both hold. A tighter
+        constraint (a hinge after a line on a plane) keeps its place.
         """
         starts = list(np.flatnonzero(np.diff(labels)) + 1)
         if not starts:
@@ -418,7 +421,10 @@ class GMMSegmenter(BaseEstimator):
         for k in range(1, len(starts)):
             if classes[k].dof_removed == classes[k - 1].dof_removed:
                 holds, _ = self._holds(classes[k - 1], starts[k - 1], starts[k], frames)
-                starts[k] = _edge_of_run(holds, starts[k] - 1, +1, frames.t, self.break_time) + 1
+                broken = _edge_of_run(holds, starts[k] - 1, +1, frames.t, self.break_time) + 1
+                holds, fitted = self._holds(classes[k], max(broken, starts[k]), ends[k], frames)
+                settled = _edge_of_run(holds, int(np.argmax(fitted)), -1, frames.t, self.break_time)
+                starts[k] = max(broken, settled)
         return _labels_from_boundaries(_clip_starts(starts, labels, frames), len(labels))
 
     def _holds(self, cls: type[Constraint], start: int, end: int, frames: _Frames) -> tuple[Mask, Mask]:
