@@ -324,10 +324,15 @@ def _model(cls: type[Constraint], known: tuple[str, ...]) -> _Model:
 def _linearize(model: _Model, theta: Array, columns: Array) -> tuple[Array, Array]:
     """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
     cls, n = model.cls, columns.shape[1]
-    h, J = _theta_jacobian(cls).map(n)(theta, columns)
+    h, J = _theta_jacobian_map(cls, n)(theta, columns)
     h = np.asarray(h).T
     J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
     return h, J[:, :, model.free_index]
+
+
+@lru_cache(maxsize=32)
+def _theta_jacobian_map(cls: type[Constraint], n: int) -> ca.Function:
+    return _theta_jacobian(cls).map(n)
 
 
 @cache
