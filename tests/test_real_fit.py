@@ -13,6 +13,7 @@ from contactlearn.constraints.fit import fit_constraint
 from contactlearn.constraints.select import select_constraint
 from contactlearn.demo import load_demo
 from contactlearn.keypoints import poses_from_keypoints
+from contactlearn.pipeline import learn_task
 
 BACK_PIVOT = np.array([-0.31187662, -0.36479221, -0.03707742])
 PLUG = ["plug_1", "plug_2", "plug_3"]
@@ -91,15 +92,12 @@ def test_rake_table_normal_within_one_degree(data_dir, name):
 
 SELECTION = [
     *[pytest.param(n, ["free", "radius"], id=n) for n in ["plug_1", "plug_2", "plug_3"]],
-    pytest.param("plug_less_1", ["free", "radius"], id="plug_less_1",
-                 marks=_xfail("contact score 4.3 > 4")),  # fmt: skip
-    pytest.param("plug_less_2", ["free", "radius"], id="plug_less_2"),
+    *[pytest.param(n, ["free", "radius"], id=n) for n in ["plug_less_1", "plug_less_2"]],
     pytest.param("plug_less_3", ["free", "radius"], id="plug_less_3",
-                 marks=_xfail("free-space score 3.6 < 4")),  # fmt: skip
-    pytest.param("plug_threading_1", ["free", "radius", "radius"], id="plug_threading_1",
-                 marks=_xfail("front-pivot contact score 6.8 > 4")),  # fmt: skip
+                 marks=_xfail("free space on a sphere: held-out 1.4 mm < 3 mm")),  # fmt: skip
+    pytest.param("plug_threading_1", ["free", "radius", "radius"], id="plug_threading_1"),
     pytest.param("plug_threading_2", ["free", "radius", "radius"], id="plug_threading_2",
-                 marks=_xfail("back-pivot contact score 15 > 4")),  # fmt: skip
+                 marks=_xfail("back-pivot contact held-out 7.4 mm > 3 mm")),  # fmt: skip
     *[pytest.param(n, ["free", "line_on_plane"], id=n) for n in RAKE],
     *[pytest.param(n, ["free", "line_on_plane", "hinge"], id=n)
       for n in ["rake_take2_hinge_1", "rake_take2_hinge_2"]],  # fmt: skip
@@ -114,3 +112,20 @@ def test_selection_on_stored_labels(data_dir, name, expected):
         fit, _ = select_constraint(poses[labels == label], pose_kind=kind, keypoints=reference)
         chosen.append(fit.type)
     assert chosen == expected
+
+
+POOLED_SELECTION = [
+    pytest.param(PLUG, ["free", "radius"], id="plug_1-3"),
+    pytest.param(PLUG_LESS, ["free", "radius"], id="plug_less_1-3"),
+    pytest.param(THREADING, ["free", "radius", "radius"], id="plug_threading_1-2",
+                 marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm")),  # fmt: skip
+    pytest.param(["rake_take2_hinge_1", "rake_take2_hinge_2"], ["free", "line_on_plane", "hinge"],
+                 id="rake_take2_hinge_1-2"),  # fmt: skip
+]
+
+
+@pytest.mark.parametrize(("names", "expected"), POOLED_SELECTION)
+def test_selection_on_pooled_stored_labels(data_dir, names, expected):
+    demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
+    result = learn_task(demos, use_labels=True)
+    assert [fit.type for fit in result.fits] == expected

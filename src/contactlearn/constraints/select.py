@@ -8,12 +8,21 @@ Criterion (no threshold depends on a file; all scales come from the frames thems
    residual: split the frames into ``FOLDS`` contiguous blocks, refit on the others (Gauss-Newton
    from the full fit), and evaluate the block left out. A real contact keeps predicting frames
    it has not seen; a surface that merely passes through a free-space path does not.
-3. ``score = scale of the held-out residual per row / noise``, the scale read at the 80 %
-   quantile of the per-frame norms (as a chi quantile): about 1 when the constraint holds and
-   the noise is white, larger with model error or when it does not hold for a fifth of the frames.
-4. A type *holds* when its score is at most ``HOLD_SCORE``. The choice is the holding type that
-   removes the most degrees of freedom (ties: the lower score); ``free`` when none holds.
-   ``free`` is reported with the score ``HOLD_SCORE`` (it "explains" anything at that cost).
+3. ``score = scale of the held-out residual per row / sigma``, the scale read at the 80 %
+   quantile of the per-frame norms (as a chi quantile). ``sigma = max(noise, tolerance /
+   HOLD_SCORE)``: real contacts carry mm-level slow model error (cable stretch, tracking bias)
+   that white noise does not capture, so an error below ``tolerance`` -- by default the 3 mm
+   rigidity gate of the pose recovery, the error the tracking itself is trusted to -- cannot
+   condemn a constraint. About 1 when the constraint holds and the noise is white, larger with
+   model error or when it does not hold for a fifth of the frames.
+4. A type *holds* when its score is at most ``HOLD_SCORE``, i.e. its held-out residual is at most
+   ``max(HOLD_SCORE noise, tolerance)``. A holding type is *resolved* (rejected) when its
+   held-out residual exceeds ``RESOLVE_RATIO`` times the best holding type's: a specialization
+   that predicts the same frames several times worse than a looser type is wrong (a resting
+   cable contact also lies within the tolerance of a fixed point). The choice is the remaining
+   type that removes the most degrees of freedom (ties: the lower score); ``free`` when none
+   holds. ``free`` is reported with the score ``HOLD_SCORE`` (it "explains" anything at that
+   cost).
 """
 
 from __future__ import annotations
@@ -34,6 +43,10 @@ from .fit import ConstraintFit, fit_constraint, held_out_residuals
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
 HOLD_SCORE = 4.0
 FOLDS = 5
+#: Default model-error tolerance [m]: the keypoint rigidity gate of the pose recovery.
+TOLERANCE = 0.003
+#: A holding type whose held-out residual is this many times the best holding type's is rejected.
+RESOLVE_RATIO = 3.0
 #: The held-out residual's scale is read at this quantile: a type must explain 80 % of the frames
 #: (a median would accept a type that fits only half of them; a maximum, no segmentation slip).
 SCORE_QUANTILE = 0.8
@@ -52,6 +65,7 @@ def select_constraint(
     keypoints: ArrayLike | None = None,
     known: Mapping[str, ArrayLike] | None = None,
     groups: ArrayLike | None = None,
+    tolerance: float = TOLERANCE,
     random_state: int = 0,
 ) -> tuple[ConstraintFit, dict[str, float]]:
     """Fit every candidate type and return the chosen fit with a score per candidate.
@@ -64,6 +78,7 @@ def select_constraint(
     keypoints : (K, 3) reference keypoints in the object frame [m]
     known : parameter values to hold fixed, applied to the types that have them
     groups : (N,) int, the demonstration each frame comes from
+    tolerance : [m] held-out residual below which model error is not held against a type
     random_state : seed of the bootstrap
 
     Returns
@@ -79,22 +94,28 @@ def select_constraint(
         _check_candidate(name, pose_kind)
     poses = check_poses(poses)
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
-    noise = measurement_noise(poses, kp)
+    sigma = max(measurement_noise(poses, kp), tolerance / HOLD_SCORE)
     _check_known_used(names, known)
-    scores = {name: _score(name, poses, kp, _known_for(name, known, pose_kind), noise)
+    scores = {name: _score(name, poses, kp, _known_for(name, known, pose_kind), sigma)
               for name in names}  # fmt: skip
-    holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
-    if holding:
-        chosen = max(holding, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
-    else:
-        chosen = "free" if "free" in names else min(scores, key=scores.__getitem__)
+    chosen = _choose(names, scores)
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
                          groups=groups, random_state=random_state)  # fmt: skip
     return fit, scores
 
 
-def _score(name: str, poses: Array, keypoints: Array | None, known: dict, noise: float) -> float:
-    """Held-out residual per row in noise scales (``HOLD_SCORE`` for ``free``)."""
+def _choose(names: list[str], scores: dict[str, float]) -> str:
+    """The holding, unresolved type that removes the most degrees of freedom; else ``free``."""
+    holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
+    if holding:
+        best = min(scores[n] for n in holding)
+        kept = [n for n in holding if scores[n] <= RESOLVE_RATIO * best]
+        return max(kept, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
+    return "free" if "free" in names else min(scores, key=scores.__getitem__)
+
+
+def _score(name: str, poses: Array, keypoints: Array | None, known: dict, sigma: float) -> float:
+    """Held-out residual per row in units of ``sigma`` (``HOLD_SCORE`` for ``free``)."""
     cls = get_constraint(name)
     if cls.n_rows == 0:
         return HOLD_SCORE
@@ -106,7 +127,7 @@ def _score(name: str, poses: Array, keypoints: Array | None, known: dict, noise:
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)
     scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
-    return float(scale / noise)
+    return float(scale / sigma)
 
 
 def measurement_noise(poses: Array, keypoints: Array | None) -> float:
