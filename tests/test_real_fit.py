@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from contactlearn.constraints.fit import fit_constraint
 from contactlearn.constraints.select import select_constraint
 from contactlearn.demo import load_demo
+from contactlearn.geometry import transform_points
 from contactlearn.keypoints import poses_from_keypoints
 
 BACK_PIVOT = np.array([-0.31187662, -0.36479221, -0.03707742])
@@ -84,9 +86,52 @@ def test_rake_table_normal_near_vertical(data_dir, name):
 
 
 @pytest.mark.parametrize("name", RAKE)
-@_xfail("measured 1.0-1.9 degrees: the head keypoints' own tracks tilt 1-2 degrees")
+@_xfail(
+    "measured 1.02-1.94 deg; the tilt is in the data, not the fit: each session's demos "
+    "agree within 0.4 deg (rake_1-5 1.7-1.9, take2 1.0-1.1) and the same motions on a known "
+    "plane are recovered within 0.4 deg (test_rake_table_normal_recovered_on_the_real_motion)"
+)
 def test_rake_table_normal_within_one_degree(data_dir, name):
     assert _normal_angle(data_dir, name) < 1.0
+
+
+def _onto_plane(poses, edge, normal, offset):
+    """Poses (N, 4, 4) moved so the object edge (p0, p1 object [m]) lies exactly on
+    ``normal . x = offset``: each frame turned about the edge midpoint until the edge is parallel
+    to the plane, then shifted along the normal. The motion on the plane is kept."""
+    rotations, origins = poses[:, :3, :3], poses[:, :3, 3]
+    ends = [np.einsum("nij,j->ni", rotations, q) + origins for q in edge]
+    mid, along = (ends[0] + ends[1]) / 2, ends[1] - ends[0]
+    flat = along - np.outer(along @ normal, normal)
+    axis = np.cross(along, flat)
+    sin = np.linalg.norm(axis, axis=1) / np.linalg.norm(along, axis=1) / np.linalg.norm(flat, axis=1)
+    turn = Rotation.from_rotvec(axis / np.linalg.norm(axis, axis=1)[:, None]
+                                * np.arcsin(sin)[:, None]).as_matrix()  # fmt: skip
+    out = poses.copy()
+    out[:, :3, :3] = turn @ rotations
+    out[:, :3, 3] = np.einsum("nij,nj->ni", turn, origins - mid) + mid
+    out[:, :3, 3] -= np.outer(mid @ normal - offset, normal)
+    return out
+
+
+@pytest.mark.parametrize("name", [*RAKE, "rake_take2_hinge_1", "rake_take2_hinge_2"])
+def test_rake_table_normal_recovered_on_the_real_motion(data_dir, name):
+    """The demo's own contact motion, put exactly on a known tilted plane and observed through
+    its four keypoints with 1 mm noise, gives back the plane: the fit is not what tilts."""
+    poses, labels, reference, _ = _modes(data_dir, name)
+    contact = poses[labels == 1]
+    fit = fit_constraint("line_on_plane", contact, keypoints=reference, uncertainty=False)
+    truth = np.array([0.03, -0.02, 1.0]) / np.linalg.norm([0.03, -0.02, 1.0])
+    tilt = Rotation.align_vectors([truth], [fit.params["normal"]])[0].as_matrix()
+    turned = contact.copy()
+    turned[:, :3] = tilt @ contact[:, :3]
+    moved = _onto_plane(turned, (fit.params["p0"], fit.params["p1"]), truth, 0.02)
+    rng = np.random.default_rng(7)
+    keypoints = transform_points(moved[:, None], reference)
+    recovered = poses_from_keypoints(keypoints + rng.normal(scale=0.001, size=keypoints.shape))
+    refit = fit_constraint("line_on_plane", recovered.poses, keypoints=recovered.reference,
+                           uncertainty=False)  # fmt: skip
+    assert np.degrees(np.arccos(min(abs(refit.params["normal"] @ truth), 1.0))) < 0.5
 
 
 SELECTION = [
