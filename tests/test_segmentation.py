@@ -190,6 +190,16 @@ def test_labels_are_contiguous_and_in_time_order(refine):
     np.testing.assert_allclose(seg.weights.sum(axis=1), 1.0)
 
 
+@pytest.mark.parametrize("n_modes", [3, 4])
+def test_more_modes_than_contacts_still_gives_contiguous_modes(n_modes):
+    """One sphere forced into several modes: each sphere mode's constraint holds to the end."""
+    t, poses, truth = cable_demo(n_spheres=1, seed=0)
+    seg = segment(t, poses, n_modes=n_modes, pose_kind="position")
+    assert np.array_equal(np.unique(seg.labels), np.arange(n_modes))
+    assert np.all(np.diff(seg.labels) >= 0)
+    assert np.bincount(seg.labels).min() >= 10
+
+
 def test_every_mode_lasts_at_least_min_duration():
     t, poses, _ = cable_demo(n_spheres=2, seed=5)
     seg = segment(t, poses, n_modes=4, pose_kind="position", min_duration=3.0)

@@ -422,6 +422,7 @@ class GMMSegmenter(BaseEstimator):
             if classes[k].dof_removed == classes[k - 1].dof_removed:
                 holds, _ = self._holds(classes[k - 1], starts[k - 1], starts[k], frames)
                 broken = _edge_of_run(holds, starts[k] - 1, +1, frames.t, self.break_time) + 1
+                broken = min(broken, ends[k] - frames.min_frames)  # the next mode keeps its frames
                 holds, fitted = self._holds(classes[k], max(broken, starts[k]), ends[k], frames)
                 settled = _edge_of_run(holds, int(np.argmax(fitted)), -1, frames.t, self.break_time)
                 starts[k] = max(broken, settled)
@@ -653,7 +654,7 @@ def _mixture_start(features: Array, labels: Labels, n_modes: int) -> dict[str, A
     return {
         "weights_init": np.array([len(g) for g in groups], dtype=np.float64) / len(features),
         "means_init": np.array([g.mean(axis=0) for g in groups]),
-        "precisions_init": np.array([np.linalg.inv(np.cov(g.T) + ridge) for g in groups]),
+        "precisions_init": np.array([np.linalg.inv(_covariance(g, features) + ridge) for g in groups]),
     }
 
 
@@ -662,6 +663,11 @@ def _spread(frames: _Frames, mask: Mask) -> float:
     the frames of ``mask``."""
     tracks = _point_tracks(frames.poses[mask], frames.keypoints)
     return float(np.sqrt(np.mean(np.sum((tracks - tracks.mean(axis=1, keepdims=True)) ** 2, axis=2))))
+
+
+def _covariance(group: Array, features: Array) -> Array:
+    """A mode's feature covariance; all frames' when it has too few frames to define one."""
+    return np.cov((group if len(group) > group.shape[1] else features).T)
 
 
 def _first_boundary(weights: Array, min_frames: int) -> int:
