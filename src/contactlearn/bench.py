@@ -17,6 +17,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .geometry import pose_from_rotation_translation, poses_from_positions
 
 if TYPE_CHECKING:
     from .model import TaskModel
@@ -78,22 +81,80 @@ def bench_fit(*, repeats: int = 5) -> Result:
     }
 
 
-def bench_fit_scaling(sizes: tuple[int, ...] = (1_000, 10_000, 100_000), *, repeats: int = 3) -> Result:
-    """Radius fit time [s] against the number of frames (should grow at most linearly)."""
-    from .constraints.fit import fit_constraint
-    from .geometry import poses_from_positions
+# Fit time against frames: synthetic frames with known geometry and 1 mm noise.
 
-    rng = np.random.default_rng(0)
-    out = {}
+SIZES = (100, 300, 1_000, 3_000, 10_000, 30_000, 100_000)
+
+
+def sphere_frames(n: int, seed: int = 0) -> np.ndarray:
+    """Positions on a +-0.5 rad patch of a 0.29 m sphere, 1 mm noise, as (n, 4, 4) poses."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 1, n)
+    az, el = -np.pi / 2 + 0.5 * np.sin(2 * np.pi * s), 0.6 + 0.25 * np.sin(4 * np.pi * s + 0.3)
+    d = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    return poses_from_positions([-0.31, -0.36, -0.04] + 0.29 * d + rng.normal(0, 1e-3, (n, 3)))
+
+
+def rake_frames(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A rake edge (object x axis) sliding and tilting on a tilted plane; poses and keypoints."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(0, 1, n)
+    normal = np.array([0.05, -0.03, 1.0]) / np.linalg.norm([0.05, -0.03, 1.0])
+    frame = Rotation.align_vectors([normal], [[0, 0, 1]])[0]
+    local = Rotation.from_euler("ZX", np.column_stack([0.4 * np.sin(2 * np.pi * s),
+                                                      0.5 + 0.25 * np.sin(3 * np.pi * s)]))  # fmt: skip
+    R = (frame * local).as_matrix()
+    slide = np.column_stack([0.08 * np.sin(2 * np.pi * s), 0.15 * s, np.zeros(n)])
+    p = 0.02 * normal + frame.apply(slide) + rng.normal(0, 1e-3, (n, 3))
+    keypoints = np.array([[-0.04, 0, 0], [0.04, 0, 0], [0, 0.2, 0.05]])
+    return pose_from_rotation_translation(R, p), keypoints
+
+
+def _time(kind: str, poses: np.ndarray, repeats: int, **kwargs) -> float:
+    """Median wall time [s] of ``fit_constraint(kind, poses, **kwargs)`` after one warm-up."""
+    from .constraints.fit import fit_constraint
+
+    return median_time(lambda: fit_constraint(kind, poses, **kwargs), repeats=repeats)
+
+
+def fit_curve(sizes=SIZES) -> dict[str, dict[int, float]]:
+    """Median fit time [s] per number of frames, for ``radius`` and ``line_on_plane``."""
+    curve: dict[str, dict[int, float]] = {"radius": {}, "line_on_plane": {}}
     for n in sizes:
-        azimuth = rng.uniform(-2.0, -1.2, n)
-        elevation = rng.uniform(0.3, 0.8, n)
-        direction = np.column_stack([np.cos(elevation) * np.cos(azimuth),
-                                     np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
-        positions = np.array([-0.31, -0.36, -0.04]) + 0.28 * direction
-        poses = poses_from_positions(positions + rng.normal(scale=0.001, size=(n, 3)))
-        out[n] = median_time(lambda poses=poses: fit_constraint("radius", poses), repeats=repeats)
-    return {"radius_fit_s_by_frames": out}
+        repeats = 5 if n <= 10_000 else 1
+        curve["radius"][n] = _time("radius", sphere_frames(n), repeats)
+        poses, keypoints = rake_frames(n)
+        curve["line_on_plane"][n] = _time("line_on_plane", poses, repeats, keypoints=keypoints)
+    return curve
+
+
+def threading_fit_time() -> dict[str, float] | None:
+    """Fit-only time [s] of the 3-mode cable model from plug_threading_1+2 (stored labels)."""
+    from .demo import load_demo
+    from .keypoints import poses_from_keypoints
+
+    data = data_dir()
+    if data is None:
+        return None
+    paths = [data / "demos" / f"plug_threading_{k}.csv" for k in (1, 2)]
+    modes = [[], [], []]
+    for path in paths:
+        demo = load_demo(path)
+        recovered = poses_from_keypoints(demo.keypoints)
+        labels = demo.labels[recovered.kept]
+        for k in range(3):
+            modes[k].append(recovered.poses[labels == k])
+    from .constraints.fit import fit_constraint
+
+    out = {}
+    start = time.perf_counter()
+    for k, kind in enumerate(["free", "radius", "radius"]):
+        groups = np.concatenate([np.full(len(m), i) for i, m in enumerate(modes[k])])
+        t0 = time.perf_counter()
+        fit_constraint(kind, np.concatenate(modes[k]), groups=groups)
+        out[f"mode_{k}_{kind}_s"] = time.perf_counter() - t0
+    out["total_first_call_s"] = time.perf_counter() - start
+    return out
 
 
 # --- online: monitor, controller, offline residuals ------------------------------------------
@@ -303,7 +364,8 @@ def run_all() -> Result:
     """Every benchmark, by section (a section that cannot run says why)."""
     return {
         "fit": bench_fit(),
-        "fit_scaling": bench_fit_scaling(),
+        "fit_time_vs_frames_s": fit_curve(),
+        "fit_only_plug_threading_3_modes": threading_fit_time() or {"skipped": "shared data absent"},
         "online": bench_online(),
         "replay": bench_replay(),
         "sim": bench_sim(),
