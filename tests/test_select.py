@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_fit import pivot_poses, rake_modes, sphere_poses, wander_poses, wander_positions
+from test_fit import CENTER, pivot_poses, rake_modes, sphere_poses, wander_poses, wander_positions
 
-from contactlearn.constraints.select import HOLD_SCORE, measurement_noise, select_constraint
+from contactlearn.constraints.select import HOLD_SCORE, RESOLVE_RATIO, select_constraint, white_noise
 from contactlearn.errors import FitError
 from contactlearn.geometry import poses_from_positions
 
@@ -61,7 +61,7 @@ def test_noise_estimate_is_model_free():
     rng = np.random.default_rng(2)
     clean = wander_positions(n=400)
     noisy = clean + rng.normal(scale=0.001, size=clean.shape)
-    assert measurement_noise(poses_from_positions(noisy), None) == pytest.approx(0.001, rel=0.15)
+    assert white_noise(noisy) == pytest.approx(0.001, rel=0.15)
 
 
 @pytest.mark.parametrize(
@@ -77,3 +77,29 @@ def test_bad_selection_input(kwargs, message):
     args = {"pose_kind": "position", **kwargs}
     with pytest.raises(FitError, match=message):
         select_constraint(sphere_poses(), **args)
+
+
+def _wobbly_sphere(amplitude, noise, sweep=0.5, seed=3):
+    """A sphere patch whose radius drifts slowly by ``amplitude`` [m] (model error), white ``noise``."""
+    poses = sphere_poses(noise=0.0, sweep=sweep)
+    p = poses[:, :3, 3] - CENTER
+    s = np.linspace(0.0, 1.0, len(p))
+    drift = amplitude * np.sin(3 * np.pi * s)[:, None] * p / np.linalg.norm(p, axis=1, keepdims=True)
+    rng = np.random.default_rng(seed)
+    return poses_from_positions(CENTER + p + drift + rng.normal(scale=noise, size=p.shape))
+
+
+def test_slow_model_error_below_tolerance_keeps_the_contact():
+    poses = _wobbly_sphere(amplitude=0.0015, noise=0.0001)
+    fit, scores = select_constraint(poses, pose_kind="position")
+    assert fit.type == "radius" and scores["radius"] <= HOLD_SCORE
+    strict, strict_scores = select_constraint(poses, pose_kind="position", tolerance=0.0)
+    assert strict.type == "free" and strict_scores["radius"] > HOLD_SCORE
+
+
+def test_a_resting_contact_is_not_taken_for_a_fixed_point():
+    poses = _wobbly_sphere(amplitude=0.0, noise=0.00005, sweep=0.008)
+    fit, scores = select_constraint(poses, pose_kind="position")
+    assert scores["point"] <= HOLD_SCORE  # within the tolerance of a fixed point ...
+    assert scores["point"] > RESOLVE_RATIO * scores["radius"]  # ... but resolved by the sphere
+    assert fit.type == "radius"

@@ -2,22 +2,23 @@
 
 Criterion (no threshold depends on a file; all scales come from the frames themselves):
 
-1. ``noise``: the measurement noise of the tracked points, from their second differences
-   (``1.4826 MAD / sqrt(6)`` per axis, rms over axes and points) -- model free.
-2. For each candidate type, fit it (:func:`~.fit.fit_constraint`) and compute its *held-out*
+1. For each candidate type, fit it (:func:`~.fit.fit_constraint`) and compute its *held-out*
    residual: split the frames into ``FOLDS`` contiguous blocks, refit on the others (Gauss-Newton
    from the full fit), and evaluate the block left out. A real contact keeps predicting frames
-   it has not seen; a surface that merely passes through a free-space path does not.
-3. ``score = scale of the held-out residual per row / sigma``, the scale read at the 80 %
-   quantile of the per-frame norms (as a chi quantile). ``sigma = max(noise, tolerance /
-   HOLD_SCORE)``: real contacts carry mm-level slow model error (cable stretch, tracking bias)
-   that white noise does not capture, so an error below ``tolerance`` -- by default the 3 mm
-   rigidity gate of the pose recovery, the error the tracking itself is trusted to -- cannot
-   condemn a constraint. About 1 when the constraint holds and the noise is white, larger with
-   model error or when it does not hold for a fifth of the frames.
-4. A type *holds* when its score is at most ``HOLD_SCORE``, i.e. its held-out residual is at most
+   it has not seen; a surface that merely passes through a free-space path does not. Its
+   *scale* is read per row at the 80 % quantile of the per-frame norms (as a chi quantile): a
+   type must explain 80 % of the frames.
+2. ``noise``: the tracking noise as it appears in that type's own residual rows, from their
+   second differences within each demo (``1.4826 MAD / sqrt(6)``, rms over rows) -- model free,
+   since smooth motion has negligible second differences at the camera rate. (The keypoints'
+   own noise overstates it for a rigid body: the pose averages the keypoints.)
+3. ``score = scale / sigma`` with ``sigma = max(noise, tolerance / HOLD_SCORE)``: real contacts
+   carry mm-level slow model error (cable stretch, tracking bias) that white noise does not
+   capture, so an error below ``tolerance`` -- by default the 3 mm rigidity gate of the pose
+   recovery, the error the tracking itself is trusted to -- cannot condemn a constraint.
+4. A type *holds* when its score is at most ``HOLD_SCORE``, i.e. its held-out scale is at most
    ``max(HOLD_SCORE noise, tolerance)``. A holding type is *resolved* (rejected) when its
-   held-out residual exceeds ``RESOLVE_RATIO`` times the best holding type's: a specialization
+   held-out scale exceeds ``RESOLVE_RATIO`` times the best holding type's: a specialization
    that predicts the same frames several times worse than a looser type is wrong (a resting
    cable contact also lies within the tolerance of a fixed point). The choice is the remaining
    type that removes the most degrees of freedom (ties: the lower score); ``free`` when none
@@ -38,7 +39,7 @@ from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
 from .base import Array
-from .fit import ConstraintFit, fit_constraint, held_out_residuals
+from .fit import ConstraintFit, _check_groups, fit_constraint, held_out_residuals
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
 HOLD_SCORE = 4.0
@@ -94,47 +95,64 @@ def select_constraint(
         _check_candidate(name, pose_kind)
     poses = check_poses(poses)
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
-    sigma = max(measurement_noise(poses, kp), tolerance / HOLD_SCORE)
     _check_known_used(names, known)
-    scores = {name: _score(name, poses, kp, _known_for(name, known, pose_kind), sigma)
+    demo_of = _check_groups(groups, len(poses), "selection")
+    held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
+            for name in names if get_constraint(name).n_rows}  # fmt: skip
+    floor = tolerance / HOLD_SCORE
+    scores = {name: held[name][0] / max(held[name][1], floor) if name in held else HOLD_SCORE
               for name in names}  # fmt: skip
-    chosen = _choose(names, scores)
+    chosen = _choose(names, scores, {name: scale for name, (scale, _) in held.items()})
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
                          groups=groups, random_state=random_state)  # fmt: skip
     return fit, scores
 
 
-def _choose(names: list[str], scores: dict[str, float]) -> str:
+def _choose(names: list[str], scores: dict[str, float], scales: dict[str, float]) -> str:
     """The holding, unresolved type that removes the most degrees of freedom; else ``free``."""
     holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
     if holding:
-        best = min(scores[n] for n in holding)
-        kept = [n for n in holding if scores[n] <= RESOLVE_RATIO * best]
+        best = min(scales[n] for n in holding)
+        kept = [n for n in holding if scales[n] <= RESOLVE_RATIO * best]
         return max(kept, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
     return "free" if "free" in names else min(scores, key=scores.__getitem__)
 
 
-def _score(name: str, poses: Array, keypoints: Array | None, known: dict, sigma: float) -> float:
-    """Held-out residual per row in units of ``sigma`` (``HOLD_SCORE`` for ``free``)."""
+def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
+              groups: Array) -> tuple[float, float]:  # fmt: skip
+    """Held-out residual scale per row and the white noise of the residual rows, [m] each.
+
+    A fit singular on these frames gets an infinite scale: it explains nothing.
+    """
     cls = get_constraint(name)
-    if cls.n_rows == 0:
-        return HOLD_SCORE
     try:
         screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
                                 uncertainty=False)  # fmt: skip
     except FitError:
-        return float("inf")  # singular on these frames: it explains nothing
+        return float("inf"), 1.0
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)
     scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
-    return float(scale / sigma)
+    return float(scale), white_noise(cls.residuals(screen.params, poses), groups)
 
 
-def measurement_noise(poses: Array, keypoints: Array | None) -> float:
-    """Noise [m] of the tracked points (keypoints, or the origin) from second differences."""
-    points = np.zeros((1, 3)) if keypoints is None else keypoints
-    tracks = np.einsum("nij,kj->nki", poses[:, :3, :3], points) + poses[:, None, :3, 3]
-    second = tracks[2:] - 2.0 * tracks[1:-1] + tracks[:-2]
+def white_noise(series: ArrayLike, groups: ArrayLike | None = None) -> float:
+    """White-noise scale [m] of a smooth series plus noise, from its second differences.
+
+    Parameters
+    ----------
+    series : (N, ...) samples in time order [m], e.g. residual rows or tracked points
+    groups : (N,) int, the demonstration each sample comes from (differences stay within one)
+
+    Returns
+    -------
+    ``1.4826 MAD / sqrt(6)`` per component, rms over components (at least 1e-7).
+    """
+    x = np.asarray(series, dtype=np.float64)
+    x = x.reshape(len(x), -1)
+    groups = np.zeros(len(x), dtype=int) if groups is None else np.asarray(groups)
+    parts = [x[groups == g] for g in np.unique(groups)]
+    second = np.concatenate([p[2:] - 2.0 * p[1:-1] + p[:-2] for p in parts if len(p) > 2])
     mad = np.median(np.abs(second - np.median(second, axis=0)), axis=0)
     return max(float(np.sqrt(np.mean((1.4826 * mad) ** 2 / 6.0))), 1e-7)
 
