@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from contactlearn import FitError
+from contactlearn.geometry import transform_points
 from contactlearn.pipeline import fit_task, learn_task
 from contactlearn.synthetic import cable_demo, rake_demo
 
@@ -62,4 +63,8 @@ def test_rake_demos_share_one_object_frame_when_pooled():
     demos = [rake_demo(seed=s, hinge=False).demo for s in (0, 1)]
     result = learn_task(demos, constraints=["free", "line_on_plane"], use_labels=True)
     assert np.array_equal(result.demos[0].poses.reference, result.demos[1].poses.reference)
+    second = result.demos[1]
+    mapped = transform_points(second.poses.poses[:, None], second.poses.reference)
+    observed = second.demo.keypoints[second.poses.kept]
+    assert np.abs(mapped - observed).max() < 0.004  # the common frame still explains the keypoints
     assert result.fits[1].rms < 0.003  # one edge on one plane explains both demos

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -19,6 +19,7 @@ from .constraints.fit import ConstraintFit, fit_constraint
 from .constraints.select import select_constraint
 from .demo import Demonstration
 from .errors import FitError
+from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .model import DEFAULT_MONITOR, Mode, TaskModel
 from .segmentation import Segmentation, segment
@@ -155,13 +156,23 @@ def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["aut
 
 
 def _poses_in_one_object_frame(demos: Sequence[Demonstration], max_deviation: float) -> list[KeypointPoses]:
-    """Poses of every demo against the first demo's reference keypoints: one object frame."""
-    first = poses_from_keypoints(demos[0].keypoints, max_deviation=max_deviation, source=demos[0].source)
-    _common_pose_kind(demos, [first])  # same keypoint count everywhere, or an error naming each
-    reference = first.reference if first.pose_kind == "pose" else None
-    rest = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, reference=reference,
-                                 source=d.source) for d in demos[1:]]
-    return [first, *rest]
+    """Poses of every demo, each gated against its own reference, expressed in the first's frame.
+
+    Each demo keeps the frames its own best reference keeps (as when fitted alone); its poses
+    are then moved to the first demo's object frame by the rigid map between the two reference
+    keypoint sets (the keypoints correspond), so pooled modes share one object frame.
+    """
+    results = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, source=d.source)
+               for d in demos]
+    _common_pose_kind(demos, results)
+    first = results[0]
+    if first.pose_kind == "position":
+        return results
+    aligned = [first]
+    for result in results[1:]:
+        first_in_this, _ = kabsch(first.reference, result.reference[None])
+        aligned.append(replace(result, poses=result.poses @ first_in_this[0], reference=first.reference))
+    return aligned
 
 
 def _common_pose_kind(demos: Sequence[Demonstration], poses: Sequence[KeypointPoses]) -> str:
