@@ -136,7 +136,6 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     title : str, optional
         Default: the bag's file name.
     """
-    import tempfile
 
     import numpy as np
     from matplotlib.figure import Figure
@@ -165,15 +164,7 @@ def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -
     ax_res.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax_force.set_title(title or f"Replay of {Path(replay.source).name}: detected mode shaded")
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _save_figure(fig, Path(path))
 
 
 def _mode_colours(replay: Replay) -> dict[str, str]:
@@ -322,16 +313,10 @@ def _equal_axes(ax: Any, points: Any) -> None:
 
 def _save_figure(fig: Any, path: Path) -> None:
     """Write via a temp file in the same folder, then rename."""
-    import tempfile
+    from .fileio import atomic_output
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # --- closed loop in simulation (contactlearn demo) -------------------------------------------

@@ -19,7 +19,6 @@ comes from the constraints, as the paper assumes of a human. Strokes, in time or
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,18 +137,7 @@ def write_demo_csv(path: str | os.PathLike, demo: SimDemonstration) -> Path:
     Written to a temporary file, then renamed.
     """
     path = Path(path)
-    n, k, _ = demo.keypoints.shape
-    header = ",".join(["t", "label"] + [f"kp{i}_{a}" for i in range(k) for a in "xyz"])
-    table = np.column_stack([demo.t, demo.labels, demo.keypoints.reshape(n, 3 * k)])
-    formats = ["%.4f", "%d"] + ["%.6f"] * (3 * k)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as file:
-            np.savetxt(file, table, fmt=formats, delimiter=",", header=header, comments="")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    demo.to_demonstration().to_csv(path)
     return path
 
 
