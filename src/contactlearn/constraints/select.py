@@ -8,17 +8,18 @@ Criterion (no threshold depends on a file; all scales come from the frames thems
    it has not seen; a surface that merely passes through a free-space path does not. Its
    *scale* is read per row at the 80 % quantile of the per-frame norms (as a chi quantile): a
    type must explain 80 % of the frames.
-2. ``noise``: the tracking noise as it appears in that type's own residual rows, from their
-   second differences within each demo (``1.4826 MAD / sqrt(6)``, rms over rows) -- model free,
-   since smooth motion has negligible second differences at the camera rate. (The keypoints'
-   own noise overstates it for a rigid body: the pose averages the keypoints.)
+2. ``noise``: the white tracking noise, from second differences within each demo
+   (``1.4826 MAD / sqrt(6)``, rms over components) of the tracked points and of each type's
+   residual rows. Smooth motion adds to second differences, so each is an upper bound of the
+   noise; the smallest is used. (The keypoints' own tracks overstate it for a rigid body whose
+   pose averages them; a wrong type's rows can follow fast motion.)
 3. ``score = scale / sigma`` with ``sigma = max(noise, tolerance / HOLD_SCORE)``: real contacts
    carry mm-level slow model error (cable stretch, tracking bias) that white noise does not
    capture, so an error below ``tolerance`` -- by default the 3 mm rigidity gate of the pose
    recovery, the error the tracking itself is trusted to -- cannot condemn a constraint.
 4. A type *holds* when its score is at most ``HOLD_SCORE``, i.e. its held-out scale is at most
    ``max(HOLD_SCORE noise, tolerance)``. A holding type is *resolved* (rejected) when its
-   held-out scale exceeds ``RESOLVE_RATIO`` times the best holding type's: a specialization
+   score exceeds ``RESOLVE_RATIO`` times the best holding type's: a specialization
    that predicts the same frames several times worse than a looser type is wrong (a resting
    cable contact also lies within the tolerance of a fixed point). The choice is the remaining
    type that removes the most degrees of freedom (ties: the lower score); ``free`` when none
@@ -99,21 +100,21 @@ def select_constraint(
     demo_of = _check_groups(groups, len(poses), "selection")
     held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
             for name in names if get_constraint(name).n_rows}  # fmt: skip
-    floor = tolerance / HOLD_SCORE
-    scores = {name: held[name][0] / max(held[name][1], floor) if name in held else HOLD_SCORE
-              for name in names}  # fmt: skip
-    chosen = _choose(names, scores, {name: scale for name, (scale, _) in held.items()})
+    noise = min([white_noise(_tracks(poses, kp), demo_of)] + [n for _, n in held.values()])
+    sigma = max(noise, tolerance / HOLD_SCORE)
+    scores = {name: held[name][0] / sigma if name in held else HOLD_SCORE for name in names}
+    chosen = _choose(names, scores)
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
                          groups=groups, random_state=random_state)  # fmt: skip
     return fit, scores
 
 
-def _choose(names: list[str], scores: dict[str, float], scales: dict[str, float]) -> str:
+def _choose(names: list[str], scores: dict[str, float]) -> str:
     """The holding, unresolved type that removes the most degrees of freedom; else ``free``."""
     holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
     if holding:
-        best = min(scales[n] for n in holding)
-        kept = [n for n in holding if scales[n] <= RESOLVE_RATIO * best]
+        best = min(scores[n] for n in holding)
+        kept = [n for n in holding if scores[n] <= RESOLVE_RATIO * best]
         return max(kept, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
     return "free" if "free" in names else min(scores, key=scores.__getitem__)
 
@@ -134,6 +135,12 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
     quantile = np.quantile(held_out, SCORE_QUANTILE)
     scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
     return float(scale), white_noise(cls.residuals(screen.params, poses), groups)
+
+
+def _tracks(poses: Array, keypoints: Array | None) -> Array:
+    """(N, K, 3) [m] base-frame tracks of the keypoints (or of the origin) implied by the poses."""
+    points = np.zeros((1, 3)) if keypoints is None else keypoints
+    return np.einsum("nij,kj->nki", poses[:, :3, :3], points) + poses[:, None, :3, 3]
 
 
 def white_noise(series: ArrayLike, groups: ArrayLike | None = None) -> float:
