@@ -182,8 +182,10 @@ class AdmittanceController:
 class TrajectoryFollower:
     """Target the demonstrated poses of the current mode, one after another.
 
-    After a mode change the target is the mode's demonstrated pose closest to the object;
-    it advances to the next one when the object is within ``advance_distance`` [m] of it, or
+    After a mode change the target is the mode's demonstrated pose closest to the object (the
+    earliest one within ``advance_distance`` of it), unless the follower was already going on
+    along that mode's demonstration, where it stays. It advances to the next pose when the
+    object is within ``advance_distance`` [m] of it, or
     after ``advance_timeout`` [s]. Past the mode's last pose it goes on along the next mode's
     demonstration (one mode ahead at most, then the last pose is held): the demonstration is
     the plan, and moving on is what ends an ambiguous contact (two cables pulling the same way
@@ -223,9 +225,9 @@ class TrajectoryFollower:
         if mode < 0 or len(self._positions[mode]) == 0:
             return None
         if mode != self.mode:
-            positions = self._positions[mode]
+            if mode != self.segment:  # not already going on along this mode's demonstration
+                self.index = self._entry(mode, position)
             self.mode, self.segment, self._elapsed = mode, mode, 0.0
-            self.index = int(np.argmin(np.sum((positions - position) ** 2, axis=1)))
         self._elapsed += dt
         while self._has_next() and (
             self._elapsed > self.advance_timeout
@@ -234,6 +236,22 @@ class TrajectoryFollower:
         ):
             self._step()
         return self._poses[self.segment][self.index]
+
+    @property
+    def finished(self) -> bool:
+        """Whether the target is the last demonstrated pose of the last mode."""
+        last = len(self._positions) - 1
+        return self.segment == last and self.index == len(self._positions[last]) - 1
+
+    def _entry(self, mode: int, position: Array) -> int:
+        """The earliest demonstrated pose within ``advance_distance`` of the closest one.
+
+        Where a demonstration passes the same place twice (the cable's second sweep ends where
+        it began), the closest pose can be its end: entering at the earliest one nearby
+        replays the demonstration instead of skipping it.
+        """
+        distance = np.linalg.norm(self._positions[mode] - position, axis=1)
+        return int(np.argmax(distance <= distance.min() + self.advance_distance))
 
     def _has_next(self) -> bool:
         if self.index + 1 < len(self._positions[self.segment]):

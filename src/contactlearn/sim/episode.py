@@ -164,9 +164,8 @@ def run_episode(
     Parameters
     ----------
     env : the scene with its robot (reset here)
-    controller : a ``ConstraintAwareController`` of the task model with an
-        :class:`OnwardFollower`: ``step(T_tcp_in_base, wrench_tcp, dt)`` returns the pose
-        target and the monitor's estimate
+    controller : a ``ConstraintAwareController`` of the task model: ``step(T_tcp_in_base,
+        wrench_tcp, dt)`` returns the pose target and the monitor's estimate
     T_model_in_tcp : (4, 4) the task model's object frame in the TCP frame
     path : (P, 3) base [m] demonstrated object positions (model frame)
     end_target : (3,) base [m] the demonstration's final object position (model frame)
@@ -720,7 +719,6 @@ def _controller(
         advance_timeout=demonstrated_frame_interval(model),
         monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
     )
-    controller.follower = OnwardFollower(controller.follower, model)
     return controller
 
 
@@ -734,64 +732,6 @@ def demonstrated_frame_interval(model: TaskModel) -> float:
     """
     steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
     return float(np.median(steps[steps > 0]))
-
-
-class OnwardFollower:
-    """A trajectory follower that goes on into the next mode's demonstration at the end of one,
-    and enters a demonstration at its earliest pose near the object.
-
-    The wrapped follower holds the last demonstrated pose of the current mode. But the next
-    contact was made by moving on: the cable tautens or hooks, the rake touches down, only
-    along the next mode's demonstration; and the desired force alone (alpha_next over the
-    stiffness, about 1-2 cm) does not reach it, while the monitor needs a contact force above
-    its threshold to see the new mode. So once the current mode's last pose is the target,
-    this follows the next mode's demonstration from its start until the monitor reports a
-    mode other than the one whose end was reached.
-
-    On a mode change the wrapped follower targets the demonstrated pose closest to the object;
-    where a demonstration passes the same place twice (the cable's second sweep ends where it
-    began) that can be its end. This takes the earliest pose within the follower's advance
-    distance of the closest one instead, so the demonstration is replayed, not skipped.
-
-    Parameters
-    ----------
-    inner : contactlearn.control.TrajectoryFollower
-    model : the task model whose trajectories ``inner`` follows
-    """
-
-    def __init__(self, inner: Any, model: TaskModel) -> None:
-        self.inner = inner
-        self._positions = [mode.trajectory_poses[:, :3, 3] for mode in model.modes]
-        self._ahead_of: int | None = None
-        self._mode: int | None = None
-
-    def target(self, mode: int, position: NDArray[np.float64], dt: float) -> Any:
-        """Object target pose (4, 4) in base; see ``TrajectoryFollower.target``."""
-        if self._ahead_of == mode:
-            return self.inner.target(mode + 1, position, dt)
-        self._ahead_of = None
-        if mode != self._mode and 0 <= mode:
-            self.inner.target(mode, position, 0.0)  # enter the mode (closest pose) ...
-            self.inner.index = self._earliest_near(mode, position)  # ... earliest near it
-        self._mode = mode
-        pose = self.inner.target(mode, position, dt)
-        if 0 <= mode < len(self._positions) - 1 and self._at_end(mode):
-            self._ahead_of = mode
-            self.inner.target(mode + 1, position, dt)
-            self.inner.index = 0  # the demonstration went on from the next mode's start
-        return pose
-
-    @property
-    def finished(self) -> bool:
-        """Whether the target is the last demonstrated pose of the last mode."""
-        return self._at_end(len(self._positions) - 1)
-
-    def _at_end(self, mode: int) -> bool:
-        return self.inner.mode == mode and self.inner.index == len(self._positions[mode]) - 1
-
-    def _earliest_near(self, mode: int, position: NDArray[np.float64]) -> int:
-        distance = np.linalg.norm(self._positions[mode] - position, axis=1)
-        return int(np.argmax(distance <= distance.min() + self.inner.advance_distance))
 
 
 def metrics_document(run: DemoRun, *, wall_s: float | None = None) -> dict[str, Any]:
