@@ -164,6 +164,8 @@ POOLED_SELECTION = [
     pytest.param(PLUG_LESS, ["free", "radius"], id="plug_less_1-3"),
     pytest.param(THREADING, ["free", "radius", "radius"], id="plug_threading_1-2",
                  marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm")),  # fmt: skip
+    pytest.param(RAKE[:5], ["free", "line_on_plane"], id="rake_1-5"),
+    pytest.param(RAKE[5:], ["free", "line_on_plane"], id="rake_take2_1-3"),
     pytest.param(["rake_take2_hinge_1", "rake_take2_hinge_2"], ["free", "line_on_plane", "hinge"],
                  id="rake_take2_hinge_1-2"),  # fmt: skip
 ]
@@ -173,4 +175,28 @@ POOLED_SELECTION = [
 def test_selection_on_pooled_stored_labels(data_dir, names, expected):
     demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
     result = learn_task(demos, use_labels=True)
+    assert [fit.type for fit in result.fits] == expected
+
+
+@pytest.mark.parametrize(("names", "expected"), [pytest.param(*p.values, id=p.id) for p in POOLED_SELECTION])
+def test_selection_on_pooled_automatic_segmentation(data_dir, names, expected):
+    demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
+    assert [fit.type for fit in learn_task(demos).fits] == expected
+
+
+AUTO_MISSES = {
+    "plug_2": "63-frame free mode: radius held-out 2.99 mm < 3 mm",
+    "plug_less_3": "free space on a sphere: held-out 1.4 mm < 3 mm",
+    "plug_threading_2": "back-pivot contact held-out 7.4 mm > 3 mm",
+}
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [pytest.param(p.values[0], p.values[1], id=p.id,
+                  marks=[_xfail(AUTO_MISSES[p.id])] if p.id in AUTO_MISSES else [])
+     for p in SELECTION],
+)  # fmt: skip
+def test_selection_on_automatic_segmentation(data_dir, name, expected):
+    result = learn_task([load_demo(data_dir / "demos" / f"{name}.csv")])
     assert [fit.type for fit in result.fits] == expected
