@@ -281,15 +281,19 @@ def test_wrench_limit_clips_the_desired_wrench():
 # --- trajectory following --------------------------------------------------------------------
 
 
-def test_follower_targets_the_closest_pose_then_advances_by_distance_and_timeout():
+def test_follower_enters_at_the_earliest_nearby_pose_then_advances_by_distance_and_timeout():
     model = cable_model()
     follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
     positions = model.modes[1].trajectory_poses[:, :3, 3]
     near = positions[17] + 0.03 * (positions[17] - CABLE_PIVOT_0) / CABLE_RADIUS_0  # outward
+    distance = np.linalg.norm(positions - near, axis=1)
+    assert np.argmin(distance) == 17
+    entry = int(np.argmax(distance <= distance[17] + 0.01))  # earliest within 1 cm of the closest
+    assert entry < 17
     target = follower.target(1, near, 0.002)
-    assert follower.index == 17 and np.array_equal(target, model.modes[1].trajectory_poses[17])
-    follower.target(1, positions[17], 0.002)  # within 1 cm: on to the first pose beyond it
-    ahead = 18 + np.argmax(np.linalg.norm(positions[18:] - positions[17], axis=1) >= 0.01)
+    assert follower.index == entry and np.array_equal(target, model.modes[1].trajectory_poses[entry])
+    follower.target(1, positions[entry], 0.002)  # within 1 cm: on to the first pose beyond it
+    ahead = entry + 1 + np.argmax(np.linalg.norm(positions[entry + 1:] - positions[entry], axis=1) >= 0.01)
     assert follower.index == ahead
     for _ in range(int(0.5 / 0.002) + 1):  # far away and stuck: the timeout advances it
         follower.target(1, near + 1.0, 0.002)
@@ -297,6 +301,18 @@ def test_follower_targets_the_closest_pose_then_advances_by_distance_and_timeout
     follower.target(2, positions[-1], 0.002)  # mode change: closest pose of the new mode (0),
     second = model.modes[2].trajectory_poses[:, :3, 3]  # then on beyond 1 cm
     assert follower.index == np.argmax(np.linalg.norm(second - positions[-1], axis=1) >= 0.01)
+
+
+def test_follower_keeps_its_place_when_the_mode_it_went_on_into_is_detected():
+    model = cable_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    first, second = (m.trajectory_poses[:, :3, 3] for m in model.modes[1:])
+    follower.target(1, first[-1], 0.002)
+    for position in second[:20]:
+        follower.target(1, position, 0.002)
+    index = follower.index
+    follower.target(2, second[19], 0.002)  # the monitor now sees radius_2: no jump back
+    assert (follower.mode, follower.segment) == (2, 2) and follower.index >= index
 
 
 def test_follower_goes_on_along_the_next_modes_demonstration_then_holds():
