@@ -107,7 +107,8 @@ def learn_task(
     """:func:`fit_task`, returning the intermediate results too (for figures and messages).
 
     ``use_labels`` segments by the files' stored labels instead of the GMM; ``max_deviation``
-    [m] gates frames whose keypoints don't fit a rigid pose; ``force_threshold`` [N] and
+    [m] gates frames whose keypoints don't fit a rigid pose and is the model error the
+    constraint selection tolerates (the same trust in the tracking); ``force_threshold`` [N] and
     ``window`` [samples] are stored for the online monitor.
     """
     if not demos:
@@ -128,6 +129,7 @@ def learn_task(
             fit, score = select_constraint(
                 frames, pose_kind=pose_kind, keypoints=poses[0].reference,
                 known=known.get(index), groups=groups, random_state=random_state,
+                tolerance=max_deviation,  # the error the tracking itself is trusted to
             )
         else:
             fit = fit_constraint(
