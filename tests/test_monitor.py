@@ -230,6 +230,22 @@ def test_rake_without_gate_or_occam_prefers_the_larger_subspace():
     assert np.mean(ungated[line] == 2) > 0.9 > np.mean(gated[line] == 2)
 
 
+@pytest.mark.parametrize("lift", [0.02, 0.05])
+def test_rake_lifted_off_every_constraint_by_a_hand_is_free_space(lift):
+    """A hand pulling the rake up loads it like the table (force along the plane normal):
+    once the pose is off every constraint by more than the gate, no contact can carry it."""
+    stream = rake_stream(seed=2)
+    on_line = np.flatnonzero(stream.modes == 1)[400]
+    pose = stream.poses[on_line].copy()
+    pose[2, 3] += lift  # the table is z = 0: |h| of the edge = lift
+    pull = np.array([0.0, 0.0, 27.5, 0.0, 0.0, 0.0])
+    monitor = ContactMonitor(rake_model(), pose_tolerance=0.03)
+    estimates = [monitor.update(pose, pull, t=0.002 * i) for i in range(10)]
+    expected = "line_on_plane_1" if lift < monitor.pose_tolerance else "free_space"
+    assert {e.mode for e in estimates} == {expected}
+    assert all(e.force_norm == pytest.approx(27.5) for e in estimates)
+
+
 def test_free_space_after_window_and_hysteresis_against_chattering():
     stream = cable_stream(seed=3, noise=0.3)
     monitor = ContactMonitor(cable_model())

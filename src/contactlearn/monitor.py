@@ -17,7 +17,11 @@ Decision rule
   ``window`` samples.
 - Otherwise the constrained mode of least residual, among the **candidates**: the modes whose
   constraint the measured pose satisfies within ``pose_tolerance`` (``max |h| <= tol``; all
-  constrained modes when none does, or when the gate is off with ``pose_tolerance=None``).
+  constrained modes when the gate is off with ``pose_tolerance=None``).
+- **Free space** also when the pose is off every constraint by more than ``pose_tolerance``,
+  whatever the force: a contact can only load the object where it touches, so a force there
+  comes from something else (a hand lifting the rake off the table pulls along the plane
+  normal, exactly like the table's own reaction, and no force test can tell them apart).
 - Coming from free space (or when the current mode leaves the candidates) the new mode is taken
   at once, with an **Occam tie-break**: of the candidates whose residual is within the margin
   of the best, the one removing the fewest degrees of freedom. Nested force subspaces make this
@@ -180,8 +184,9 @@ class ContactMonitor:
         Consecutive samples the margin must hold before a switch.
     pose_tolerance : float or None
         Pose gate [m]: a constrained mode is a candidate only while ``max |h| <=
-        pose_tolerance`` at the measured pose (all are when none passes). None: forces only,
-        as in the paper.
+        pose_tolerance`` at the measured pose; off every constraint by more, the estimate is
+        free space. It must exceed the fitted geometry's error. None: forces only, as in the
+        paper.
     ambiguity_angle : float
         Principal angle [rad] below which two candidates are flagged ambiguous.
     hold_time : float
@@ -446,13 +451,12 @@ class ContactMonitor:
         )
 
     def _candidates(self, values: list[float]) -> list[int]:
-        """Constrained modes whose constraint the pose satisfies within ``pose_tolerance``;
-        all constrained modes when none does (or when the gate is off)."""
+        """Constrained modes whose constraint the pose satisfies within ``pose_tolerance``
+        (all constrained modes when the gate is off); none when the pose is off every one."""
         if self.pose_tolerance is None:
             return self._constrained
         first_gap, tolerance = self._layout.first_gap, self.pose_tolerance
-        gated = [i for i in self._constrained if values[first_gap + i] <= tolerance]
-        return gated or self._constrained
+        return [i for i in self._constrained if values[first_gap + i] <= tolerance]
 
     def _simplest(
         self, values: list[float], candidates: list[int], best: int, margin: float
