@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_data_dir
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
@@ -389,12 +389,9 @@ def test_object_to_tcp_key_on_a_single_transform(tmp_path: Path) -> None:
 # --- the shared recording --------------------------------------------------------------------
 
 
-def shared_data() -> Path:
-    return Path(os.environ.get("CONTACTLEARN_DATA", Path(__file__).parents[1] / ".." / "shared" / "data"))
-
-
 def shared_file(relative: str) -> Path:
-    path = shared_data() / relative
+    data = shared_data_dir()
+    path = Path("/nonexistent") if data is None else data / relative
     if not path.exists():
         pytest.skip(f"shared data absent: {relative}")
     return path

@@ -236,39 +236,6 @@ BAG = "bags/cable_threading_online.bag"
 RESIDUAL_SAMPLES = 200_000  # the recording tiled to this many samples for the throughput
 
 
-def _replay_model() -> TaskModel:
-    """Three modes as in the cable task: free space, taut around the measured back pivot, taut
-    around a front pivot (placed by hand; the speed does not depend on where)."""
-
-    def mode(name: str, kind: str, params: dict) -> dict:
-        fit = {"n_frames": 1, "rms": 0.0, "max": 0.0, "converged": True}
-        trajectory = {"t": [0.0], "poses": [np.eye(4).tolist()]}
-        return {
-            "name": name,
-            "constraint": {"type": kind, "params": params},
-            "fit": fit,
-            "trajectory": trajectory,
-        }
-
-    back = {"center": [-0.31187662, -0.36479221, -0.03707742], "radius": 0.28}
-    front = {"center": [0.05, -0.40, -0.04], "radius": 0.25}
-    from .model import TaskModel
-
-    return TaskModel.from_dict(
-        {
-            "format": "contactlearn.task",
-            "version": 1,
-            "pose_kind": "position",
-            "monitor": {"force_threshold": 6.0, "window": 8},
-            "modes": [
-                mode("free_space", "free", {}),
-                mode("radius_1", "radius", back),
-                mode("radius_2", "radius", front),
-            ],
-        }
-    )
-
-
 def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
     """Median times over ``repeats`` runs on the shared cable bag (1774 wrench messages).
 
@@ -283,13 +250,14 @@ def bench_replay(*, repeats: int = 5) -> dict[str, float | int | str]:
     from .bags import load_object_to_tcp, read_wrench_recording, replay_recording
     from .geometry import wrench_tcp_to_object
     from .monitor import ContactMonitor
+    from .synthetic import cable_model
 
     data = data_dir()
     if data is None or not (data / BAG).exists():
         return {"skipped": f"shared data absent ({BAG})"}
     bag = data / BAG
     T_object_in_tcp = load_object_to_tcp(f"{data / 'object_to_tcp.json'}:cable")
-    model = _replay_model()
+    model = cable_model()  # free, the measured back pivot, a front pivot: speed is geometry-blind
     recording = read_wrench_recording(bag)
     read_s = median_time(lambda: read_wrench_recording(bag), repeats=repeats)
     replay_s = median_time(lambda: replay_recording(recording, model, T_object_in_tcp), repeats=repeats)
