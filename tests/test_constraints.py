@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
+from contactlearn.constraints.base import chi2_quantile, chi_quantile
 from contactlearn.constraints.types import AXIS_POINT_SPACING
 from contactlearn.errors import FitError
 from contactlearn.geometry import (
@@ -99,3 +100,31 @@ def test_radius_guess_is_exact_on_a_noise_free_sphere():
 def test_unknown_type_lists_the_known_ones():
     with pytest.raises(FitError, match="unknown constraint type 'sphere': expected one of free"):
         get_constraint("sphere")
+
+
+@pytest.mark.parametrize("dof", [1, 2, 3, 6])
+@pytest.mark.parametrize("probability", [0.25, 0.5, 0.95])
+def test_chi_quantiles_match_scipy_stats(probability, dof):
+    from scipy.stats import chi, chi2
+
+    assert chi2_quantile(probability, dof) == pytest.approx(chi2.ppf(probability, dof), rel=1e-10)
+    assert chi_quantile(probability, dof) == pytest.approx(chi.ppf(probability, dof), rel=1e-10)
+
+
+def test_learning_on_given_labels_does_not_import_scikit_learn():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import contactlearn
+
+    code = ("import sys; "
+            "from contactlearn.pipeline import learn_task; "
+            "from contactlearn.synthetic import cable_demo; "
+            "learn_task([cable_demo(seed=0).demo], use_labels=True); "
+            "print(sorted(m for m in ('sklearn', 'scipy.stats') if m in sys.modules))")
+    env = {**os.environ, "PYTHONPATH": str(Path(contactlearn.__file__).parents[1])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env=env)  # fmt: skip
+    assert out.stdout.strip() == "[]"

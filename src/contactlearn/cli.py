@@ -297,9 +297,12 @@ def _run_bench(args: argparse.Namespace) -> None:
 
 # --- entry point -----------------------------------------------------------------------------
 
+#: Kept out of the module docstring, which ``python -OO`` strips.
+DESCRIPTION = "Teach a robot contact-rich tasks from vision-only demonstrations."
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="contactlearn", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="contactlearn", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_add_fit, _add_segment, _add_replay, _add_demo, _add_bench):
         add(sub)

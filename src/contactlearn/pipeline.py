@@ -22,7 +22,7 @@ from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .model import DEFAULT_MONITOR, Mode, TaskModel
-from .segmentation import Segmentation, segment
+from .segments import Segmentation
 
 #: A mode needs at least this many frames (pooled over demos) to be fitted.
 MIN_FRAMES = 10
@@ -199,6 +199,8 @@ def _segment_all(
         if use_labels:
             seg = _segmentation_from_labels(demo, kp)
         else:
+            from .segmentation import segment  # scikit-learn: paid only when the GMM runs
+
             seg = segment(t, kp.poses, n_modes=count, pose_kind=kp.pose_kind,
                           keypoints=kp.reference, random_state=random_state)
         return DemoResult(demo, kp, seg)

@@ -51,14 +51,15 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
 from sklearn.base import BaseEstimator
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from .constraints import CONSTRAINT_TYPES, Constraint, Params, get_constraint
+from .constraints.base import chi2_quantile
 from .errors import FitError
 from .geometry import check_poses
+from .segments import Segmentation
 
 _FORBIDDEN = 1e15  # cost standing for "never": finite, so that prefix sums stay exact
 
@@ -79,33 +80,6 @@ __all__ = [
     "projected_weights",
     "segment",
 ]
-
-
-@dataclass(frozen=True)
-class Segmentation:
-    """Contact modes of one demonstration.
-
-    Attributes
-    ----------
-    labels : (N,) int
-        Mode of each frame: contiguous modes numbered 0, 1, ..., M-1 in time order; 0 is free space.
-    weights : (N, M) float
-        The GMM's weights projected on the time axis, components in time order (rows sum to 1).
-    n_modes : int
-        M.
-    scores : dict[int, float]
-        Model-selection score of each candidate number of modes (lower is better; ``inf`` for a
-        rejected count); only the given count when one was given.
-    """
-
-    labels: Labels
-    weights: Array
-    n_modes: int
-    scores: dict[int, float] = field(default_factory=dict)
-
-    def boundaries(self) -> Labels:
-        """Frame indices where a new mode starts, (M - 1,)."""
-        return np.flatnonzero(np.diff(self.labels)) + 1
 
 
 class GMMSegmenter(BaseEstimator):
@@ -444,7 +418,7 @@ class GMMSegmenter(BaseEstimator):
         params, _ = _robust_params(cls, core, core, frames)
         distances = constraint_distances(cls, params, frames.poses)
         rows = max(cls.n_rows, 1)
-        noise = np.sqrt(np.median(distances[core] ** 2) * rows / chi2.ppf(0.5, rows))
+        noise = np.sqrt(np.median(distances[core] ** 2) * rows / chi2_quantile(0.5, rows))
         threshold = np.clip(self.noise_factor * noise, self.noise_floor, frames.tolerance)
         return distances <= threshold, core
 

@@ -23,6 +23,7 @@ from typing import ClassVar, Literal
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import gammaincinv
 
 from ..errors import FitError
 
@@ -250,3 +251,17 @@ def _euler_from_matrix_symbol(R: ca.SX) -> ca.SX:
     b = ca.asin(-ca.fmin(ca.fmax(R[2, 0], -1), 1))
     c = ca.atan2(R[1, 0], R[0, 0])
     return ca.vertcat(a, b, c)
+
+
+def chi2_quantile(probability: float, dof: int) -> float:
+    """Quantile of the chi-squared distribution with ``dof`` degrees of freedom.
+
+    ``scipy.stats.chi2.ppf`` through the incomplete gamma function it wraps: importing
+    scipy.stats costs about 0.4 s, more than a whole fit on given labels.
+    """
+    return float(2.0 * gammaincinv(dof / 2.0, probability))
+
+
+def chi_quantile(probability: float, dof: int) -> float:
+    """Quantile of the chi distribution (the norm of ``dof`` unit normals), ``scipy.stats.chi.ppf``."""
+    return float(np.sqrt(chi2_quantile(probability, dof)))

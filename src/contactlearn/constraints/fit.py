@@ -32,12 +32,11 @@ from functools import cache, lru_cache
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import chi, chi2
 
 from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
-from .base import Array, Constraint, Params, pose_columns
+from .base import Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns
 
 MIN_FRAMES = 10
 #: Weight of the slack s (in robust residual scales) against the mean squared whitened residual.
@@ -132,7 +131,7 @@ class ConstraintFit:
         """
         cov = np.atleast_2d(self.covariance[name])
         rank = int(np.sum(np.linalg.eigvalsh(cov) > 1e-12 * max(np.abs(cov).max(), 1e-300)))
-        return self.mahalanobis2(name, value) <= chi2.ppf(CONFIDENCE, max(rank, 1))
+        return self.mahalanobis2(name, value) <= chi2_quantile(CONFIDENCE, max(rank, 1))
 
     def _unit_params(self) -> set[str]:
         return {p.name for p in get_constraint(self.type).params if p.unit_norm}
@@ -143,7 +142,7 @@ class ConstraintFit:
         for name, cov in self.covariance.items():
             cov = np.atleast_2d(cov)
             largest = max(float(np.linalg.eigvalsh(cov)[-1]), 0.0)
-            out[name] = float(np.sqrt(largest * chi2.ppf(CONFIDENCE, len(cov))))
+            out[name] = float(np.sqrt(largest * chi2_quantile(CONFIDENCE, len(cov))))
         return out
 
     def to_dict(self) -> dict:
@@ -474,7 +473,7 @@ def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
 
 @lru_cache(maxsize=64)
 def _chi_quantile(quantile: float, n_rows: int) -> float:
-    return float(chi.ppf(quantile, n_rows))
+    return float(chi_quantile(quantile, n_rows))
 
 
 def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
@@ -753,7 +752,7 @@ def _judge(cls: type[Constraint], covariance: dict[str, Array]) -> tuple[bool, s
         if not np.all(np.isfinite(cov)):
             loose.append(f"{name} (unbounded)")
             continue
-        half = float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0) * chi2.ppf(CONFIDENCE, len(cov))))
+        half = float(np.sqrt(max(np.linalg.eigvalsh(cov)[-1], 0.0) * chi2_quantile(CONFIDENCE, len(cov))))
         if name in unit and half > DIRECTION_TOLERANCE:
             loose.append(f"{name} (+-{np.degrees(half):.1f} deg)")
         elif name not in unit and half > LENGTH_TOLERANCE:

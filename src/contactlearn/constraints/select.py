@@ -34,12 +34,11 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import chi
 
 from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
-from .base import Array
+from .base import Array, chi_quantile
 from .fit import ConstraintFit, _check_groups, fit_constraint, held_out_residuals
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
@@ -133,7 +132,7 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
         return float("inf"), 1.0
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)
-    scale = quantile / chi.ppf(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
+    scale = quantile / chi_quantile(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
     return float(scale), white_noise(cls.residuals(screen.params, poses), groups)
 
 
