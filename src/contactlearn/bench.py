@@ -62,7 +62,8 @@ def threading_demo_paths(tmp: Path) -> list[Path]:
 
 
 def bench_fit(*, repeats: int = 5) -> Result:
-    """3-mode fit of two cable-threading demos: in process, and as a whole ``contactlearn fit``."""
+    """3-mode fit of two cable-threading demos: in process, and as a whole ``contactlearn fit``,
+    segmented by the GMM (``--modes 3``) and on the files' labels (``--use-labels``)."""
     from .demo import load_demo
     from .pipeline import learn_task
 
@@ -70,13 +71,19 @@ def bench_fit(*, repeats: int = 5) -> Result:
         paths = threading_demo_paths(Path(tmp))
         demos = [load_demo(p) for p in paths]
         in_process = median_time(lambda: learn_task(demos, modes=3), repeats=repeats)
-        command = [sys.executable, "-m", "contactlearn", "fit", *map(str, paths), "--modes", "3",
-                   "-o", str(Path(tmp) / "model.json")]
-        whole = median_time(lambda: subprocess.run(command, check=True, capture_output=True),
-                            repeats=repeats)
+        command = [sys.executable, "-m", "contactlearn", "fit", *map(str, paths),
+                   "-o", str(Path(tmp) / "model.json")]  # fmt: skip
+
+        def whole(*options: str) -> float:
+            run = [*command, *options]
+            return median_time(lambda: subprocess.run(run, check=True, capture_output=True),
+                               repeats=repeats)  # fmt: skip
+
+        segmented, labelled = whole("--modes", "3"), whole("--use-labels")
     return {
         "fit_3_modes_2_demos_in_process_s": in_process,
-        "fit_3_modes_2_demos_whole_process_s": whole,
+        "fit_3_modes_2_demos_whole_process_s": segmented,
+        "fit_3_modes_2_demos_on_labels_whole_process_s": labelled,
         "data": "real" if data_dir() else "synthetic",
     }
 
