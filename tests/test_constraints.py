@@ -7,8 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
-from contactlearn.constraints.base import chi2_quantile, chi_quantile
-from contactlearn.constraints.types import AXIS_POINT_SPACING
+from contactlearn.constraints.base import AXIS_POINT_SPACING, chi2_quantile, chi_quantile
 from contactlearn.errors import FitError
 from contactlearn.geometry import (
     apply_spatial_twist,

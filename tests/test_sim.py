@@ -16,8 +16,10 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from contactlearn.constraints import get_constraint  # noqa: E402
-from contactlearn.constraints.types import Radius  # noqa: E402
+from contactlearn.constraints import (
+    Radius,  # noqa: E402
+    get_constraint,  # noqa: E402
+)
 from contactlearn.demo import Demonstration  # noqa: E402
 from contactlearn.errors import ContactLearnError  # noqa: E402
 from contactlearn.geometry import (  # noqa: E402

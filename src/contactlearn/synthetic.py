@@ -2,7 +2,7 @@
 
 - Demonstrations (:func:`cable_demo`, :func:`rake_demo`): keypoints with seeded noise, labels =
   the true segment, and the true constraint parameters per mode, in the layout of
-  :mod:`contactlearn.constraints.types`.
+  :mod:`contactlearn.constraints`.
 - Online streams (:func:`cable_model` / :func:`cable_stream`, :func:`rake_model` /
   :func:`rake_stream`): a task model built from known geometry and a 500 Hz stream of object
   poses and external wrenches generated from it, for the monitor and the controller.

@@ -1,10 +1,14 @@
-"""The constraint library and its registry."""
+"""The constraint library (one module per type) and its registry."""
 
 from __future__ import annotations
 
 from ..errors import FitError
 from .base import Constraint, Param, Params
-from .types import Free, Hinge, LineOnPlane, Point, Radius
+from .free import Free
+from .hinge import Hinge
+from .line_on_plane import LineOnPlane
+from .point import Point
+from .radius import Radius
 
 CONSTRAINT_TYPES: dict[str, type[Constraint]] = {
     cls.type: cls for cls in (Free, Radius, Point, LineOnPlane, Hinge)

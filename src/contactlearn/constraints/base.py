@@ -265,3 +265,54 @@ def chi2_quantile(probability: float, dof: int) -> float:
 def chi_quantile(probability: float, dof: int) -> float:
     """Quantile of the chi distribution (the norm of ``dof`` unit normals), ``scipy.stats.chi.ppf``."""
     return float(np.sqrt(chi2_quantile(probability, dof)))
+
+
+# --- what several types share ---------------------------------------------------------------
+
+#: Distance [m] between the two points that represent a contact line or a hinge axis. The model
+#: only fixes the line, so this is a representation (a gauge choice), not a measured length.
+AXIS_POINT_SPACING = 0.1
+#: Weight [1/m^2] of the ridge that keeps lengths the data leave flat finite (see ``Radius``).
+RIDGE = 1e-10
+
+
+def axis_gauge(p0: ca.SX, p1: ca.SX) -> ca.SX:
+    """Rows = 0 when p0, p1 are AXIS_POINT_SPACING apart, midpoint nearest the origin."""
+    return ca.vertcat(
+        ca.sumsqr(p1 - p0) - AXIS_POINT_SPACING**2, ca.sumsqr(p1) - ca.sumsqr(p0)
+    )
+
+
+def axis_points(point: Array, direction: Array) -> tuple[Array, Array]:
+    """The two gauge points of the line through ``point`` along ``direction`` (object frame)."""
+    norm = np.linalg.norm(direction)
+    u = direction / norm if norm > 1e-12 else np.array([1.0, 0.0, 0.0])
+    foot = point - (point @ u) * u
+    return foot - 0.5 * AXIS_POINT_SPACING * u, foot + 0.5 * AXIS_POINT_SPACING * u
+
+
+def pca_plane(cloud: Array) -> tuple[Array, float, float]:
+    """Plane through points (M, 3): unit normal (its z >= 0), offset, rms distance [m]."""
+    mean = cloud.mean(axis=0)
+    _, s, Vt = np.linalg.svd(cloud - mean, full_matrices=False)
+    normal = Vt[-1] * (1.0 if Vt[-1][2] >= 0 else -1.0)
+    return normal, float(normal @ mean), float(s[-1] / np.sqrt(len(cloud)))
+
+
+def fixed_points(poses: Array, count: int) -> list[tuple[Array, Array]]:
+    """Pairs (q object, c base) minimizing ``sum |R_i q + p_i - c|^2``.
+
+    The best pair solves the affine least squares; for ``count=2`` a second pair is offset
+    along the smallest right-singular direction of ``[R_i, -I]``, i.e. along the rotation axis.
+    """
+    n = len(poses)
+    A = np.concatenate([poses[:, :3, :3], -np.broadcast_to(np.eye(3), (n, 3, 3))], axis=2)
+    A = A.reshape(3 * n, 6)
+    b = -poses[:, :3, 3].reshape(3 * n)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    pairs = [(sol[:3], sol[3:])]
+    if count == 2:
+        _, _, Vt = np.linalg.svd(A, full_matrices=False)
+        direction = Vt[-1] / max(np.linalg.norm(Vt[-1][:3]), 1e-12)
+        pairs.append((sol[:3] + direction[:3], sol[3:] + direction[3:]))
+    return pairs
