@@ -75,11 +75,18 @@ def test_bad_usage_exits_2(capsys):
     assert exit_info.value.code == 2
 
 
-def test_module_entry_point_runs():
+@pytest.mark.parametrize("flags", [[], ["-OO"]], ids=["plain", "docstrings-stripped"])
+def test_module_entry_point_runs(flags):
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
-    result = subprocess.run([sys.executable, "-m", "contactlearn", "--help"], capture_output=True,
-                            text=True, check=False, env=env)
+    result = subprocess.run([sys.executable, *flags, "-m", "contactlearn", "--help"],
+                            capture_output=True, text=True, check=False, env=env)  # fmt: skip
     assert result.returncode == 0 and "fit" in result.stdout and "replay" in result.stdout
+
+
+def test_lengths_are_printed_in_mm_below_a_metre_else_in_metres():
+    from contactlearn.cli import _length
+
+    assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19.4 m")
 
 
 def test_fit_writes_a_model_with_the_true_pivots(tmp_path, capsys, cable_csv):

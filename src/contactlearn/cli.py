@@ -82,9 +82,14 @@ def _describe_fit(name: str, fit) -> str:
         elif key in unit:  # a unit direction: its region is an angle
             spread = f"95 % region {np.degrees(half_widths[key]):.2f} deg"
         else:
-            spread = f"95 % region semi-axis {half_widths[key] * 1e3:.1f} mm"
+            spread = f"95 % region semi-axis {_length(half_widths[key])}"
         lines.append(f"    {key} = [{values}] ({spread})")
     return "\n".join(lines)
+
+
+def _length(metres: float) -> str:
+    """A length for people: mm below a metre, else metres (an undetermined radius can be km)."""
+    return f"{metres * 1e3:.1f} mm" if metres < 1.0 else f"{metres:.1f} m"
 
 
 def _parse_modes(text: str) -> int | str:
