@@ -59,12 +59,10 @@ from .constraints import CONSTRAINT_TYPES, Constraint, Params, get_constraint
 from .constraints.base import chi2_quantile
 from .errors import FitError
 from .geometry import check_poses
-from .segments import Segmentation
+from .segments import Array, Labels, Segmentation
 
 _FORBIDDEN = 1e15  # cost standing for "never": finite, so that prefix sums stay exact
 
-Array = NDArray[np.float64]
-Labels = NDArray[np.int_]
 Mask = NDArray[np.bool_]
 PoseKind = Literal["position", "pose"]
 

@@ -468,12 +468,7 @@ def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str,
 
 def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
     """Noise scale [m] from per-frame residual norms: a quantile / that quantile of chi(n_rows)."""
-    return max(float(np.quantile(norms, quantile)) / _chi_quantile(quantile, n_rows), 1e-7)
-
-
-@lru_cache(maxsize=64)
-def _chi_quantile(quantile: float, n_rows: int) -> float:
-    return float(chi_quantile(quantile, n_rows))
+    return max(float(np.quantile(norms, quantile)) / chi_quantile(quantile, n_rows), 1e-7)
 
 
 def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
@@ -485,7 +480,7 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
     """
     cls = model.cls
     columns = pose_columns(poses)
-    cutoff = _chi_quantile(TRIM_PROBABILITY, cls.n_rows)
+    cutoff = chi_quantile(TRIM_PROBABILITY, cls.n_rows)
     theta = _guess(cls, poses, keypoints, known)
     norms = _norms(cls, theta, columns)
     half = norms <= np.median(norms)
