@@ -18,13 +18,13 @@ from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import (
     GMMSegmenter,
     Segmentation,
-    _edge_of_run,
     contiguous_labels,
     motion_evidence,
     observed_time,
     projected_weights,
     segment,
 )
+from contactlearn.segmentation.segmenter import _edge_of_run
 
 RATE = 25.0  # [Hz]
 NOISE = 0.001  # keypoint noise [m]
@@ -319,7 +319,7 @@ def test_plot_segmentation_writes_an_image(tmp_path):
 
 
 def test_closed_form_smallest_eigenvalue_matches_lapack():
-    from contactlearn.segmentation import _smallest_eigenvalue
+    from contactlearn.segmentation.changepoint import _smallest_eigenvalue
 
     rng = np.random.default_rng(0)
     X = rng.normal(size=(500, 3, 3))

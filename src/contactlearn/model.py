@@ -12,7 +12,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,10 +20,10 @@ from numpy.typing import NDArray
 from .constraints import CONSTRAINT_TYPES, Constraint
 from .errors import ModelFormatError
 from .fileio import write_text_atomic
+from .keypoints import PoseKind
 
 FORMAT = "contactlearn.task"
 VERSION = 1
-PoseKind = Literal["position", "pose"]
 
 #: The paper's online settings for the cable task, used when a model states none.
 DEFAULT_MONITOR = {"force_threshold": 6.0, "window": 8}

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 Labels = NDArray[np.int_]
+Mask = NDArray[np.bool_]
 
 __all__ = ["Segmentation"]
 

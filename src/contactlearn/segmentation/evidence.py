@@ -1,0 +1,184 @@
+"""Motion evidence, per-frame costs and robust closed-form fits of a mode's constraint."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..constraints import Constraint, Params
+from ..segments import Array, Labels, Mask
+
+
+@dataclass(frozen=True)
+class Frames:
+    """What the refinement needs about one demonstration."""
+
+    t: Array  # (N,) [s]
+    poses: Array  # (N, 4, 4) object in base [m]
+    keypoints: Array | None  # (K, 3) object frame [m]
+    evidence: Array  # (N,) in [0, 1]: how much the object moves around each frame
+    n_dof: int  # 3 for positions, 6 for poses
+    tolerance: float  # [m]
+    min_duration: float  # [s]
+    min_frames: int
+    max_gap: float  # [s]
+
+
+@dataclass(frozen=True)
+class ModeFit:
+    """Closed-form constraint fit of one constrained mode."""
+
+    constraint: type[Constraint]
+    params: Params
+    distances: Array  # (N,) [m] distance of every frame of the demonstration from the constraint
+
+
+def motion_evidence(
+    t: ArrayLike,
+    poses: ArrayLike,
+    *,
+    keypoints: ArrayLike | None = None,
+    window: float = 0.5,
+    scale: float = 0.01,
+) -> Array:
+    """How much each frame tells about constraints: ``min(1, travel / scale)``.
+
+    ``travel`` is the rms displacement of the object's points (its keypoints, or its origin)
+    between the first and the last frame within ``window`` centred on the frame.
+
+    Parameters
+    ----------
+    t : (N,) [s]
+    poses : (N, 4, 4) object in base [m]
+    keypoints : (K, 3) object frame [m], optional
+    window : [s]
+    scale : [m]
+
+    Returns
+    -------
+    (N,) in [0, 1]
+    """
+    t = np.asarray(t, dtype=np.float64)
+    tracks = point_tracks(np.asarray(poses, dtype=np.float64), keypoints)
+    first = np.searchsorted(t, t - window / 2)
+    last = np.searchsorted(t, t + window / 2, side="right") - 1
+    travel = np.sqrt(np.mean(np.sum((tracks[:, last] - tracks[:, first]) ** 2, axis=2), axis=0))
+    return np.minimum(travel / scale, 1.0)
+
+
+def observed_time(t: ArrayLike, max_gap: float) -> float:
+    """How long some frames show the object [s]: their time span, each gap between
+    consecutive frames counted as at most ``max_gap`` [s] (nothing was seen in it).
+
+    Parameters
+    ----------
+    t : (N,) [s], increasing
+    max_gap : [s]
+    """
+    return float(np.sum(np.minimum(np.diff(np.asarray(t, dtype=np.float64)), max_gap)))
+
+
+def constraint_distances(cls: type[Constraint], params: Params, poses: ArrayLike) -> Array:
+    """How far each frame is from a constraint: rms over its rows [m], (N,).
+
+    The rms (not the norm) keeps one noise scale for types with 1, 2 or 6 rows.
+    """
+    return np.sqrt(np.mean(cls.residuals(params, poses) ** 2, axis=1))
+
+
+def frame_costs(fits: list[ModeFit], frames: Frames) -> Array:
+    """(N, M) motion-weighted DOFs each frame leaves undescribed in each mode; 0 is free space."""
+    undescribed = [np.full(len(frames.poses), float(frames.n_dof))]
+    undescribed += [_undescribed_dofs(fit.constraint, fit.distances, frames) for fit in fits]
+    return frames.evidence[:, None] * np.column_stack(undescribed)
+
+
+def _undescribed_dofs(constraint: type[Constraint], distances: Array, frames: Frames) -> Array:
+    """DOFs of each frame a constraint leaves undescribed, from the frames' distances [m]."""
+    explained = 1.0 - np.minimum((distances / frames.tolerance) ** 2, 1.0)
+    return frames.n_dof - constraint.dof_removed * explained
+
+
+def plausible(fits: list[ModeFit], labels: Labels, frames: Frames, share: float) -> bool:
+    """Every constrained mode is seen for ``min_duration`` (:func:`observed_time`) and explained
+    by its constraint, and no two neighbouring modes are one contact (each one's constraint
+    explaining the other's frames)."""
+    masks = [labels == mode for mode in range(1, len(fits) + 1)]
+    if any(observed_time(frames.t[mask], frames.max_gap) < frames.min_duration for mask in masks):
+        return False
+    if not all(_explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)):
+        return False
+    return not any(
+        min(
+            _explained_share(fits[k], masks[k + 1], frames),
+            _explained_share(fits[k + 1], masks[k], frames),
+        )
+        >= share
+        for k in range(len(fits) - 1)
+    )
+
+
+def _explained_share(fit: ModeFit, in_mode: Mask, frames: Frames) -> float:
+    """Share of the motion of some frames that a constraint explains (within tolerance)."""
+    moving = frames.evidence[in_mode]
+    explained = fit.distances[in_mode] <= frames.tolerance
+    return float(np.sum(moving * explained) / max(np.sum(moving), 1e-12))
+
+
+def spread(frames: Frames, mask: Mask) -> float:
+    """Rms distance [m] of the object's points (keypoints, or origin) from their mean over
+    the frames of ``mask``."""
+    tracks = point_tracks(frames.poses[mask], frames.keypoints)
+    return float(np.sqrt(np.mean(np.sum((tracks - tracks.mean(axis=1, keepdims=True)) ** 2, axis=2))))
+
+
+def best_fit(candidates: list[type[Constraint]], in_mode: Mask, frames: Frames) -> ModeFit:
+    """The candidate type whose robust fit leaves the fewest moving DOFs of a mode undescribed."""
+    moving = frames.evidence[in_mode]
+    best = None
+    for cls in candidates:
+        params, inside = robust_params(cls, in_mode, in_mode, frames)
+        cost = np.sum(moving * _undescribed_dofs(cls, inside, frames))
+        if best is None or cost < best[0]:
+            best = (cost, cls, params)
+    _, cls, params = best
+    return ModeFit(cls, params, constraint_distances(cls, params, frames.poses))
+
+
+def refit(previous: ModeFit, in_mode: Mask, frames: Frames) -> ModeFit:
+    """Refit after the mode moved, starting from the frames the previous fit explained."""
+    seed = in_mode & (previous.distances <= frames.tolerance)
+    if seed.sum() < frames.min_frames:
+        seed = in_mode
+    cls = previous.constraint
+    params, _ = robust_params(cls, in_mode, seed, frames)
+    return ModeFit(cls, params, constraint_distances(cls, params, frames.poses))
+
+
+def robust_params(
+    cls: type[Constraint], in_mode: Mask, seed: Mask, frames: Frames, n_rounds: int = 3
+) -> tuple[Params, Array]:
+    """Closed-form fit on ``seed``, refitted on the mode's frames it explains (the better half
+    while it explains fewer than half), so that frames of a neighbouring mode don't drag it.
+
+    Returns the parameters and the distances [m] of the mode's frames.
+    """
+    inside = frames.poses[in_mode]
+    used = seed[in_mode]
+    for _ in range(n_rounds):
+        params = cls.initial_guess(inside[used], frames.keypoints)
+        distances = constraint_distances(cls, params, inside)
+        used = distances <= max(np.median(distances), frames.tolerance)
+        if used.sum() < max(cls.n_params(), 3):
+            break
+    return params, distances
+
+
+def point_tracks(poses: Array, keypoints: ArrayLike | None) -> Array:
+    """Base-frame tracks (K+1, N, 3) of the keypoints and the origin (the origin alone if none)."""
+    points = np.zeros((1, 3))
+    if keypoints is not None:
+        points = np.vstack([np.asarray(keypoints, dtype=np.float64), points])
+    return np.einsum("nij,kj->kni", poses[:, :3, :3], points) + poses[None, :, :3, 3]
