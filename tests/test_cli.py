@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from contactlearn.cli import main
-from contactlearn.synthetic import cable_demo
+from contactlearn.synthetic import cable_demo, rake_demo
 
 
 def run(capsys, *argv):
@@ -111,3 +111,39 @@ def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
     truth = cable_demo(seed=0).demo.labels
     assert np.mean(labels == truth) > 0.9  # the agreement target
     assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def _dropped(err: str) -> int:
+    lines = [line for line in err.splitlines() if "dropped" in line]
+    return int(lines[0].split("dropped ")[1].split()[0]) if lines else 0
+
+
+def test_max_deviation_sets_the_rigidity_gate(tmp_path, capsys):
+    path = tmp_path / "rake.csv"
+    rake_demo(seed=0, noise=0.001).demo.to_csv(path)
+    counts = []
+    for gate in ("3", "2"):
+        code, err = run(capsys, "fit", str(path), "-o", str(tmp_path / "m.json"), "--modes", "3",
+                        "--constraints", "free,line_on_plane,hinge", "--max-deviation", gate)  # fmt: skip
+        assert code == 0, err
+        counts.append(_dropped(err))
+    assert counts[0] < 10 and counts[1] > 50  # 1 mm keypoint noise: a 2 mm gate drops a fifth
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan"])
+def test_max_deviation_must_be_positive(capsys, cable_csv, value):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fit", str(cable_csv), "-o", "m.json", "--max-deviation", value])
+    assert exit_info.value.code == 2 and "expected a positive number" in capsys.readouterr().err
+
+
+def test_fit_warns_of_a_close_call_and_the_gate_decides_it(data_dir, tmp_path, capsys):
+    demos = [str(data_dir / "demos" / f"plug_threading_{i}.csv") for i in (1, 2)]
+    out = tmp_path / "m.json"
+    code, err = run(capsys, "fit", *demos, "--use-labels", "-o", str(out))
+    assert code == 0, err
+    assert "warning: mode free_2: free space chosen, but radius nearly holds" in err
+    code, err = run(capsys, "fit", *demos, "--use-labels", "--max-deviation", "3.5", "-o", str(out))
+    assert code == 0, err
+    types = [m["constraint"]["type"] for m in json.loads(out.read_text())["modes"]]
+    assert types == ["free", "radius", "radius"]

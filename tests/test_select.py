@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from test_fit import CENTER, pivot_poses, rake_modes, sphere_poses, wander_poses, wander_positions
 
-from contactlearn.constraints.select import HOLD_SCORE, RESOLVE_RATIO, select_constraint, white_noise
+from contactlearn.constraints.select import (
+    HOLD_SCORE,
+    RESOLVE_RATIO,
+    close_calls,
+    select_constraint,
+    white_noise,
+)
 from contactlearn.errors import FitError
 from contactlearn.geometry import poses_from_positions
 
@@ -103,3 +109,18 @@ def test_a_resting_contact_is_not_taken_for_a_fixed_point():
     assert scores["point"] <= HOLD_SCORE  # within the tolerance of a fixed point ...
     assert scores["point"] > RESOLVE_RATIO * scores["radius"]  # ... but resolved by the sphere
     assert fit.type == "radius"
+
+
+@pytest.mark.parametrize(
+    ("scores", "chosen", "expected"),
+    [
+        ({"free": 4.0, "radius": 4.4, "point": 9.0}, "free", [("radius", 1.1)]),  # a near contact
+        ({"free": 4.0, "radius": 5.2, "point": 9.0}, "free", []),  # missed by 30 %: clear
+        ({"free": 4.0, "radius": 3.8, "point": 9.0}, "radius", [("radius", 0.95)]),  # passed narrowly
+        ({"free": 4.0, "radius": 2.0, "point": 9.0}, "radius", []),  # passed by half: clear
+    ],
+)
+def test_close_calls_flag_verdicts_within_a_quarter_of_the_bar(scores, chosen, expected):
+    calls = close_calls(scores, chosen)
+    assert [name for name, _ in calls] == [name for name, _ in expected]
+    assert np.allclose([ratio for _, ratio in calls], [ratio for _, ratio in expected])

@@ -30,9 +30,10 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--known", action="append", default=[], metavar="I.PARAM=VALUE")
     p.add_argument("--use-labels", action="store_true", help="segment by the files' labels")
     p.add_argument("--plot", metavar="DIR", help="draw segmentation and fitted geometry")
-    p.add_argument("--force-threshold", type=float, default=6.0, metavar="N",
+    _add_max_deviation(p)
+    p.add_argument("--force-threshold", type=_positive_number, default=6.0, metavar="N",
                    help="free-space force threshold stored for the monitor [N] (paper: 6 cable, 1.4 rake)")
-    p.add_argument("--window", type=int, default=8, metavar="SAMPLES",
+    p.add_argument("--window", type=_positive_count, default=8, metavar="SAMPLES",
                    help="free-space window stored for the monitor (paper: 8 cable, 6 rake)")
     p.set_defaults(run=_run_fit)
 
@@ -45,15 +46,17 @@ def _run_fit(args: argparse.Namespace) -> None:
     result = learn_task(
         demos, modes=_parse_modes(args.modes), constraints=_parse_constraints(args.constraints),
         known=_parse_known(args.known), use_labels=args.use_labels,
-        force_threshold=args.force_threshold, window=args.window,
+        max_deviation=args.max_deviation / 1e3, force_threshold=args.force_threshold, window=args.window,
     )
     for demo_result in result.demos:
         dropped = demo_result.poses.n_dropped
         if dropped:
             _say(f"{demo_result.demo.source}: dropped {dropped} of {demo_result.demo.n_frames} frames "
                  "whose keypoints don't fit a rigid pose")
-    for mode, fit in zip(result.model.modes, result.fits, strict=True):
+    for mode, fit, scores in zip(result.model.modes, result.fits, result.scores, strict=True):
         _say(_describe_fit(mode.name, fit))
+        for warning in _close_call_warnings(mode.name, fit.type, scores):
+            _say(warning)
         if not fit.determined:
             _say(f"warning: mode {mode.name}: geometry not determined by the data: {fit.advice}")
     if args.plot:
@@ -63,6 +66,29 @@ def _run_fit(args: argparse.Namespace) -> None:
             _say(f"wrote {path}")
     result.model.save(args.output)
     _say(f"wrote {args.output}")
+
+
+def _add_max_deviation(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-deviation", type=_positive_number, default=3.0, metavar="MM",
+                   help="drop frames whose keypoints miss a rigid pose by more than this; also the "
+                        "model error segmentation and type selection tolerate [mm] (default 3)")
+
+
+def _close_call_warnings(name: str, chosen: str, scores: dict[str, float]) -> list[str]:
+    from .constraints.select import close_calls
+
+    if chosen == "free":
+        return [f"warning: mode {name}: free space chosen, but {other} nearly holds (held-out "
+                f"residual {_percent(ratio - 1)} over the bar): if the object is in contact here, force "
+                "the type with --constraints or loosen --max-deviation"
+                for other, ratio in close_calls(scores, chosen)]  # fmt: skip
+    return [f"warning: mode {name}: {chosen} holds by a narrow margin (held-out residual "
+            f"{_percent(1 - ratio)} under the bar): if the object moves freely here, force free with "
+            "--constraints" for _, ratio in close_calls(scores, chosen)]  # fmt: skip
+
+
+def _percent(share: float) -> str:
+    return f"{share:.0%}" if share >= 0.01 else f"{share:.1%}"
 
 
 def _describe_fit(name: str, fit) -> str:
@@ -136,6 +162,7 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="LABELS.csv")
     p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
     p.add_argument("--plot", metavar="FILE", help="draw the segmentation (PNG)")
+    _add_max_deviation(p)
     p.set_defaults(run=_run_segment)
 
 
@@ -145,7 +172,7 @@ def _run_segment(args: argparse.Namespace) -> None:
     from .pipeline import learn_segmentation
 
     demo = load_demo(args.demo)
-    result = learn_segmentation(demo, modes=_parse_modes(args.modes))
+    result = learn_segmentation(demo, modes=_parse_modes(args.modes), max_deviation=args.max_deviation / 1e3)
     labels = result.labels_per_input_frame()
     rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(demo.t, labels, strict=True))]
     if args.plot:

@@ -108,8 +108,8 @@ def learn_task(
 
     ``use_labels`` segments by the files' stored labels instead of the GMM; ``max_deviation``
     [m] gates frames whose keypoints don't fit a rigid pose and is the model error the
-    constraint selection tolerates (the same trust in the tracking); ``force_threshold`` [N] and
-    ``window`` [samples] are stored for the online monitor.
+    segmentation and the constraint selection tolerate (the same trust in the tracking);
+    ``force_threshold`` [N] and ``window`` [samples] are stored for the online monitor.
     """
     if not demos:
         msg = "fit: expected at least one demonstration"
@@ -119,7 +119,7 @@ def learn_task(
     known = dict(known or {})
     poses = _poses_in_one_object_frame(demos, max_deviation)
     pose_kind = poses[0].pose_kind
-    results = _segment_all(demos, poses, n_modes, use_labels, random_state)
+    results = _segment_all(demos, poses, n_modes, use_labels, random_state, max_deviation)
     count = results[0].segmentation.n_modes
     _check_known(known, count, types)
     fits, scores = [], []
@@ -193,6 +193,7 @@ def _segment_all(
     n_modes: int | Literal["auto"],
     use_labels: bool,
     random_state: int,
+    tolerance: float,
 ) -> list[DemoResult]:
     def run(demo: Demonstration, kp: KeypointPoses, count: int | str) -> DemoResult:
         t = demo.t[kp.kept]
@@ -202,7 +203,7 @@ def _segment_all(
             from .segmentation import segment  # scikit-learn: paid only when the GMM runs
 
             seg = segment(t, kp.poses, n_modes=count, pose_kind=kp.pose_kind,
-                          keypoints=kp.reference, random_state=random_state)
+                          keypoints=kp.reference, random_state=random_state, tolerance=tolerance)
         return DemoResult(demo, kp, seg)
 
     results = [run(d, kp, n_modes) for d, kp in zip(demos, poses, strict=True)]
@@ -284,6 +285,10 @@ def learn_segmentation(
     max_deviation: float = 0.003,
     random_state: int = 0,
 ) -> DemoResult:
-    """Poses and segmentation of one demonstration (what ``contactlearn segment`` runs)."""
+    """Poses and segmentation of one demonstration (what ``contactlearn segment`` runs).
+
+    ``max_deviation`` [m] gates frames whose keypoints don't fit a rigid pose and is the
+    model error the segmentation tolerates, as in :func:`learn_task`.
+    """
     kp = poses_from_keypoints(demo.keypoints, max_deviation=max_deviation, source=demo.source)
-    return _segment_all([demo], [kp], _mode_count(modes, None), False, random_state)[0]
+    return _segment_all([demo], [kp], _mode_count(modes, None), False, random_state, max_deviation)[0]

@@ -51,6 +51,8 @@ RESOLVE_RATIO = 3.0
 #: The held-out residual's scale is read at this quantile: a type must explain 80 % of the frames
 #: (a median would accept a type that fits only half of them; a maximum, no segmentation slip).
 SCORE_QUANTILE = 0.8
+#: A verdict is a close call when the held-out residual lies within this factor of the bar.
+CLOSE_CALL = 1.25
 #: Candidate types per pose kind: a single tracked point has no orientation.
 CANDIDATES = {
     "position": ("free", "radius", "point"),
@@ -106,6 +108,21 @@ def select_constraint(
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
                          groups=groups, random_state=random_state)  # fmt: skip
     return fit, scores
+
+
+def close_calls(scores: Mapping[str, float], chosen: str) -> list[tuple[str, float]]:
+    """Types whose verdict hinged on a small margin, as ``(type, score / HOLD_SCORE)``.
+
+    The ratio is the held-out residual over the largest a holding type may have (the bar).
+    With ``free`` chosen: the constrained types that missed the bar by less than ``CLOSE_CALL``
+    (a contact the data nearly confirm); otherwise the chosen type, if it passed by less than
+    that (free motion that may merely line up with the constraint).
+    """
+    if chosen == "free":
+        return [(name, score / HOLD_SCORE) for name, score in scores.items()
+                if name != "free" and HOLD_SCORE < score <= CLOSE_CALL * HOLD_SCORE]  # fmt: skip
+    ratio = scores.get(chosen, 0.0) / HOLD_SCORE
+    return [(chosen, ratio)] if ratio > 1.0 / CLOSE_CALL else []
 
 
 def _choose(names: list[str], scores: dict[str, float]) -> str:
