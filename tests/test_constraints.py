@@ -7,7 +7,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
-from contactlearn.constraints.base import AXIS_POINT_SPACING, chi2_quantile, chi_quantile
+from contactlearn.constraints.base import (
+    AXIS_POINT_SPACING,
+    OBJECT_MARGIN,
+    OBJECT_REACH,
+    chi2_quantile,
+    chi_quantile,
+    on_object,
+)
 from contactlearn.errors import FitError
 from contactlearn.geometry import (
     apply_spatial_twist,
@@ -127,3 +134,14 @@ def test_learning_on_given_labels_does_not_import_scikit_learn():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=env)  # fmt: skip
     assert out.stdout.strip() == "[]"
+
+
+def test_a_contact_is_on_the_object_within_twice_its_keypoint_extent_and_a_margin():
+    cls = get_constraint("line_on_plane")
+    keypoints = np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, 0.05, 0.0]])  # extent 0.1 m
+    edge = {"normal": np.array([0.0, 0.0, 1.0]), "offset": np.asarray(0.0)}
+    near = {**edge, "p0": np.array([0.1, 0.0, -0.05]), "p1": np.array([-0.1, 0.0, -0.05])}
+    far = {**edge, "p0": np.array([0.1, 0.0, -0.35]), "p1": np.array([-0.1, 0.0, -0.35])}
+    assert OBJECT_REACH * 0.1 + OBJECT_MARGIN < np.linalg.norm(far["p0"])
+    assert on_object(cls, near, keypoints) and not on_object(cls, far, keypoints)
+    assert on_object(cls, far, None)  # one tracked point: no extent to hold it to

@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 
 from .errors import (
     BagFormatError,
+    CameraFormatError,
     ContactLearnError,
     DemoFormatError,
     FitError,
@@ -22,6 +23,9 @@ from .errors import (
 _LAZY = {
     "Demonstration": "demo",
     "load_demo": "demo",
+    "ImageKeypoints": "demo",
+    "PinholeCamera": "camera",
+    "lift_keypoints": "keypoints",
     "poses_from_keypoints": "keypoints",
     "TaskModel": "model",
     "Mode": "model",
@@ -43,6 +47,7 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "BagFormatError",
+    "CameraFormatError",
     "ContactLearnError",
     "DemoFormatError",
     "FitError",

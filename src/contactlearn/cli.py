@@ -187,6 +187,38 @@ def _run_segment(args: argparse.Namespace) -> None:
          f"wrote {args.output}")
 
 
+# --- lift ------------------------------------------------------------------------------------
+
+
+def _add_lift(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("lift", help="lift image keypoints (pixels + depth) to a 3-D demonstration")
+    p.add_argument("keypoints", metavar="KEYPOINTS.npz", help="t, pixels, depth or depth_images")
+    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="intrinsics [and pose]")
+    p.add_argument("-o", "--output", required=True, metavar="DEMO.csv", help=".csv or .npz")
+    p.add_argument("--depth-radius", type=_count, default=2, metavar="PX",
+                   help="half-width of the window a depth image is read in (median, holes ignored)")
+    p.add_argument("--plot", metavar="FILE", help="draw the keypoints on the image and in 3-D (PNG)")
+    p.set_defaults(run=_run_lift)
+
+
+def _run_lift(args: argparse.Namespace) -> None:
+    from .camera import PinholeCamera
+    from .demo import ImageKeypoints, save_demo
+    from .keypoints import lift_keypoints
+
+    camera = PinholeCamera.load(args.camera)
+    image = ImageKeypoints.from_npz(args.keypoints)
+    lifted = lift_keypoints(image, camera, depth_radius=args.depth_radius)
+    if args.plot:
+        from .plots import plot_lift
+
+        _say(f"wrote {plot_lift(args.plot, image, lifted, camera)}")
+    save_demo(lifted.demo, args.output)
+    _say(f"{args.keypoints}: lifted {lifted.demo.n_frames} of {image.n_frames} frames of "
+         f"{lifted.demo.n_keypoints} keypoints ({lifted.n_dropped} dropped: a keypoint without "
+         f"depth or off the image); wrote {args.output}")
+
+
 # --- replay ----------------------------------------------------------------------------------
 
 
@@ -210,6 +242,14 @@ def _positive_number(text: str) -> float:
     value = float(text)
     if not 0.0 < value < float("inf"):
         msg = f"expected a positive number, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def _count(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        msg = f"expected an integer >= 0, got {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return value
 
@@ -336,7 +376,7 @@ DESCRIPTION = "Teach a robot contact-rich tasks from vision-only demonstrations.
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="contactlearn", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_fit, _add_segment, _add_replay, _add_demo, _add_bench):
+    for add in (_add_lift, _add_fit, _add_segment, _add_replay, _add_demo, _add_bench):
         add(sub)
     return parser
 

@@ -4,6 +4,13 @@ CSV (the format of the shared real data): header ``t[,label],kp0_x,kp0_y,kp0_z[,
 one row per camera frame, metres and seconds in the robot base frame, strictly increasing ``t``.
 NPZ: arrays ``t`` (N,), ``keypoints`` (N, K, 3) and optionally ``labels`` (N,).
 A ``label`` column is kept as a reference only; segmentation never reads it unless asked.
+
+Image keypoints (NPZ, before lifting to 3-D; :class:`ImageKeypoints`): ``t`` (N,), ``pixels``
+(N, K, 2) [px], and either ``depth`` (N, K) [m] per keypoint or ``depth_images`` (N, H, W)
+aligned to the pixels (metres, or integers with ``depth_scale`` [m per unit], 0.001 for a
+RealSense); optionally ``labels`` (N,) and ``T_camera_in_base`` (4, 4) or (N, 4, 4), the
+camera's optical frame in the base frame (per frame for a camera on a moving wrist). Missing
+depth is 0 or NaN; a keypoint the detector missed has NaN pixels.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import DemoFormatError
-from .fileio import write_text_atomic
+from .fileio import atomic_output, write_text_atomic
 
 
 @dataclass(frozen=True)
@@ -77,20 +84,7 @@ class Demonstration:
     @classmethod
     def from_npz(cls, path: str | os.PathLike[str]) -> Demonstration:
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except (OSError, ValueError, zipfile.BadZipFile) as error:
-            msg = f"{path}: cannot read NPZ demonstration ({error})"
-            raise DemoFormatError(msg) from None
-        for key in ("t", "keypoints"):
-            if key not in arrays:
-                msg = f"{path}: missing array '{key}' (has {', '.join(arrays) or 'none'})"
-                raise DemoFormatError(msg)
-        extra = set(arrays) - {"t", "keypoints", "labels"}
-        if extra:
-            msg = f"{path}: unexpected array(s) {', '.join(sorted(extra))}"
-            raise DemoFormatError(msg)
+        arrays = _read_npz(path, required=("t", "keypoints"), allowed={"t", "keypoints", "labels"})
         labels = arrays.get("labels")
         return cls(
             np.asarray(arrays["t"], dtype=np.float64),
@@ -110,6 +104,136 @@ class Demonstration:
             lines.append(",".join([f"{self.t[i]:.4f}", *label, *(f"{v:.6f}" for v in flat[i])]))
         write_text_atomic(Path(path), "\n".join(lines) + "\n")
 
+    def to_npz(self, path: str | os.PathLike[str]) -> None:
+        """Write in the NPZ format above (atomically), at full precision."""
+        arrays = {"t": self.t, "keypoints": self.keypoints}
+        if self.labels is not None:
+            arrays["labels"] = self.labels
+        with atomic_output(path) as tmp:
+            np.savez_compressed(tmp, **arrays)
+
+
+@dataclass(frozen=True)
+class ImageKeypoints:
+    """Keypoints of a demonstration as an RGB-D camera saw them, before lifting to 3-D.
+
+    Attributes
+    ----------
+    t : (N,) [s], strictly increasing
+    pixels : (N, K, 2) [px]; NaN where the detector missed a keypoint
+    depth : (N, K) [m] or None
+        Depth per keypoint (z in the optical frame); 0 or NaN: none. None when ``depth_images``.
+    depth_images : (N, H, W) [m] or None
+    labels : (N,) int or None
+    T_camera_in_base : (N, 4, 4) optical frame in base frame [m], or None (from the camera file)
+    source : str
+    """
+
+    t: NDArray[np.float64]
+    pixels: NDArray[np.float64]
+    depth: NDArray[np.float64] | None = None
+    depth_images: NDArray[np.float64] | None = None
+    labels: NDArray[np.int64] | None = None
+    T_camera_in_base: NDArray[np.float64] | None = None
+    source: str = "<array>"
+
+    def __post_init__(self) -> None:
+        _validate_image_keypoints(self)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.t)
+
+    @classmethod
+    def from_npz(cls, path: str | os.PathLike[str]) -> ImageKeypoints:
+        path = Path(path)
+        arrays = _read_npz(path, required=("t", "pixels"),
+                           allowed={"t", "pixels", "depth", "depth_images", "depth_scale", "labels",
+                                    "T_camera_in_base"})  # fmt: skip
+        if ("depth" in arrays) == ("depth_images" in arrays):
+            msg = f"{path}: expected exactly one of 'depth' (N, K) or 'depth_images' (N, H, W)"
+            raise DemoFormatError(msg)
+        images = arrays.get("depth_images")
+        if images is not None:
+            images = _depth_in_metres(path, images, arrays.get("depth_scale"))
+        elif "depth_scale" in arrays:
+            msg = f"{path}: field 'depth_scale': only for integer 'depth_images'; 'depth' is in metres"
+            raise DemoFormatError(msg)
+        labels = arrays.get("labels")
+        poses = arrays.get("T_camera_in_base")
+        if poses is not None and np.shape(poses) == (4, 4):
+            poses = np.broadcast_to(poses, (len(np.atleast_1d(arrays["t"])), 4, 4))
+        return cls(
+            np.asarray(arrays["t"], dtype=np.float64),
+            np.asarray(arrays["pixels"], dtype=np.float64),
+            None if "depth" not in arrays else np.asarray(arrays["depth"], dtype=np.float64),
+            images,
+            None if labels is None else _labels(path, labels),
+            None if poses is None else np.asarray(poses, dtype=np.float64),
+            str(path),
+        )
+
+    def to_npz(self, path: str | os.PathLike[str]) -> None:
+        """Write in the NPZ format above (atomically)."""
+        arrays = {"t": self.t, "pixels": self.pixels}
+        optional = {"depth": self.depth, "depth_images": self.depth_images, "labels": self.labels,
+                    "T_camera_in_base": self.T_camera_in_base}  # fmt: skip
+        arrays.update({key: value for key, value in optional.items() if value is not None})
+        with atomic_output(path) as tmp:
+            np.savez_compressed(tmp, **arrays)
+
+
+def _depth_in_metres(path: Path, images: NDArray, scale: NDArray | None) -> NDArray[np.float64]:
+    if scale is None:
+        if not np.issubdtype(images.dtype, np.floating):
+            msg = (f"{path}: field 'depth_images': integer depths need 'depth_scale' [m per unit] "
+                   "(0.001 for a RealSense)")  # fmt: skip
+            raise DemoFormatError(msg)
+        return np.asarray(images, dtype=np.float64)
+    value = np.asarray(scale, dtype=np.float64)
+    if value.shape != () or not 0.0 < float(value) < np.inf:
+        msg = f"{path}: field 'depth_scale': expected one positive number [m per unit], got {scale!r}"
+        raise DemoFormatError(msg)
+    return np.asarray(images, dtype=np.float64) * float(value)
+
+
+def _validate_image_keypoints(image: ImageKeypoints) -> None:
+    src, t, pixels = image.source, image.t, image.pixels
+    _check_times(src, t)
+    n = len(t)
+    if pixels.ndim != 3 or pixels.shape[0] != n or pixels.shape[2] != 2:
+        msg = f"{src}: field 'pixels': expected shape ({n}, K, 2), got {pixels.shape}"
+        raise DemoFormatError(msg)
+    k = pixels.shape[1]
+    if k == 2:
+        msg = f"{src}: field 'pixels': 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
+        raise DemoFormatError(msg)
+    expected = {"depth": (n, k), "T_camera_in_base": (n, 4, 4), "labels": (n,)}
+    for name, shape in expected.items():
+        value = getattr(image, name)
+        if value is not None and value.shape != shape:
+            msg = f"{src}: field '{name}': expected shape {shape}, got {value.shape}"
+            raise DemoFormatError(msg)
+    images = image.depth_images
+    if images is not None and (images.ndim != 3 or images.shape[0] != n):
+        msg = f"{src}: field 'depth_images': expected shape ({n}, H, W), got {images.shape}"
+        raise DemoFormatError(msg)
+    if (image.depth is None) == (images is None):
+        msg = f"{src}: expected exactly one of 'depth' (N, K) or 'depth_images' (N, H, W)"
+        raise DemoFormatError(msg)
+
+
+def save_demo(demo: Demonstration, path: str | os.PathLike[str]) -> None:
+    """Write a demonstration by its suffix: ``.csv`` or ``.npz`` (atomically)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".csv":
+        demo.to_csv(path)
+    elif suffix == ".npz":
+        demo.to_npz(path)
+    else:
+        msg = f"{path}: unknown demonstration format '{suffix}', expected .csv or .npz"
+        raise DemoFormatError(msg)
+
 
 def load_demo(path: str | os.PathLike[str]) -> Demonstration:
     """Load a demonstration by its suffix: ``.csv`` or ``.npz``."""
@@ -120,6 +244,24 @@ def load_demo(path: str | os.PathLike[str]) -> Demonstration:
         return Demonstration.from_npz(path)
     msg = f"{path}: unknown demonstration format '{suffix}', expected .csv or .npz"
     raise DemoFormatError(msg)
+
+
+def _read_npz(path: Path, *, required: tuple[str, ...], allowed: set[str]) -> dict[str, NDArray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as error:
+        msg = f"{path}: cannot read NPZ demonstration ({error})"
+        raise DemoFormatError(msg) from None
+    for key in required:
+        if key not in arrays:
+            msg = f"{path}: missing array '{key}' (has {', '.join(arrays) or 'none'})"
+            raise DemoFormatError(msg)
+    extra = set(arrays) - allowed
+    if extra:
+        msg = f"{path}: unexpected array(s) {', '.join(sorted(extra))}"
+        raise DemoFormatError(msg)
+    return arrays
 
 
 def _read_text(path: Path) -> str:
@@ -183,24 +325,30 @@ def _labels(path: Path | str, raw: NDArray) -> NDArray[np.int64]:
 def _validate(demo: Demonstration) -> None:
     src = demo.source
     t, keypoints = demo.t, demo.keypoints
-    if t.ndim != 1 or len(t) < 2:
-        msg = f"{src}: field 't': expected shape (N,) with N >= 2, got {t.shape}"
-        raise DemoFormatError(msg)
+    _check_times(src, t)
     if keypoints.ndim != 3 or keypoints.shape[0] != len(t) or keypoints.shape[2] != 3:
         msg = f"{src}: field 'keypoints': expected shape ({len(t)}, K, 3), got {keypoints.shape}"
         raise DemoFormatError(msg)
     if keypoints.shape[1] == 2:
         msg = f"{src}: field 'keypoints': 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
         raise DemoFormatError(msg)
-    for name, values in (("t", t), ("keypoints", keypoints)):
-        if not np.all(np.isfinite(values)):
-            msg = f"{src}: field '{name}': expected finite numbers, got NaN/Inf"
-            raise DemoFormatError(msg)
+    if not np.all(np.isfinite(keypoints)):
+        msg = f"{src}: field 'keypoints': expected finite numbers, got NaN/Inf"
+        raise DemoFormatError(msg)
+    if demo.labels is not None and demo.labels.shape != t.shape:
+        msg = f"{src}: field 'labels': expected shape {t.shape}, got {demo.labels.shape}"
+        raise DemoFormatError(msg)
+
+
+def _check_times(src: str, t: NDArray[np.float64]) -> None:
+    if t.ndim != 1 or len(t) < 2:
+        msg = f"{src}: field 't': expected shape (N,) with N >= 2, got {t.shape}"
+        raise DemoFormatError(msg)
+    if not np.all(np.isfinite(t)):
+        msg = f"{src}: field 't': expected finite numbers, got NaN/Inf"
+        raise DemoFormatError(msg)
     steps = np.diff(t)
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
         msg = f"{src}: field 't': expected strictly increasing times, t[{i + 1}]={t[i + 1]} after {t[i]}"
-        raise DemoFormatError(msg)
-    if demo.labels is not None and demo.labels.shape != t.shape:
-        msg = f"{src}: field 'labels': expected shape {t.shape}, got {demo.labels.shape}"
         raise DemoFormatError(msg)

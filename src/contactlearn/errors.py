@@ -11,6 +11,10 @@ class DemoFormatError(ContactLearnError):
     """A demonstration file or array does not have the expected content."""
 
 
+class CameraFormatError(ContactLearnError):
+    """A camera file does not have the expected format, version or fields."""
+
+
 class ModelFormatError(ContactLearnError):
     """A task-model file is of another format, a newer version, or has a bad field."""
 

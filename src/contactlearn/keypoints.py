@@ -1,8 +1,10 @@
-"""Keypoints -> object poses.
+"""Keypoints -> 3-D -> object poses.
 
-One keypoint gives a position (identity orientation); three or more rigid keypoints give an SE(3)
-pose by Kabsch against a reference keypoint set, with the object origin at the keypoints' mean.
-Frames whose keypoints deviate from the rigid fit by more than ``max_deviation`` are dropped.
+Pixels and depth from an RGB-D camera are lifted to base-frame keypoints first
+(:func:`lift_keypoints`; frames where a keypoint has no depth are dropped). One keypoint gives
+a position (identity orientation); three or more rigid keypoints give an SE(3) pose by Kabsch
+against a reference keypoint set, with the object origin at the keypoints' mean. Frames whose
+keypoints deviate from the rigid fit by more than ``max_deviation`` are dropped.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import DemoFormatError
-from .geometry import kabsch, poses_from_positions
+from .camera import PinholeCamera, depth_at
+from .demo import Demonstration, ImageKeypoints
+from .errors import CameraFormatError, DemoFormatError
+from .geometry import check_poses, kabsch, poses_from_positions, transform_points
 
 PoseKind = Literal["position", "pose"]
 
@@ -50,6 +54,80 @@ class KeypointPoses:
     @property
     def n_dropped(self) -> int:
         return int(np.count_nonzero(~self.kept))
+
+
+@dataclass(frozen=True)
+class LiftedKeypoints:
+    """Keypoints lifted from pixels and depth into the base frame.
+
+    Attributes
+    ----------
+    demo : Demonstration
+        The frames where every keypoint has depth: keypoints (M, K, 3) in the base frame [m].
+    kept : (N,) bool ndarray
+        Which image frames those are (M of them).
+    depth : (N, K) ndarray [m]
+        The depth used per keypoint (z in the optical frame); NaN where there was none.
+    """
+
+    demo: Demonstration
+    kept: NDArray[np.bool_]
+    depth: NDArray[np.float64]
+
+    @property
+    def n_dropped(self) -> int:
+        return int(np.count_nonzero(~self.kept))
+
+
+def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius: int = 2) -> LiftedKeypoints:
+    """Lift image keypoints to 3-D in the robot base frame.
+
+    Parameters
+    ----------
+    image : ImageKeypoints
+        Pixels (N, K, 2) [px] with depth (N, K) [m] or depth images (N, H, W) [m].
+    camera : PinholeCamera
+        Intrinsics; its ``T_camera_in_base`` unless ``image`` gives the camera pose per frame.
+    depth_radius : int [px]
+        Half-width of the window a keypoint's depth is read from in a depth image (its median,
+        holes ignored; see :func:`camera.depth_at`).
+
+    Returns
+    -------
+    LiftedKeypoints
+        A frame is dropped when a keypoint has no depth, NaN pixels or lies off the image.
+    """
+    src = image.source
+    T = _camera_poses(image, camera)
+    depth = image.depth
+    if depth is None:
+        depth = depth_at(image.depth_images, image.pixels, radius=depth_radius)
+    depth = np.where(camera.inside(image.pixels), depth, np.nan)
+    in_camera = camera.lift(image.pixels, depth)  # (N, K, 3) optical frame
+    in_base = transform_points(T[:, None], in_camera)
+    kept = np.all(np.isfinite(in_base), axis=(1, 2))
+    if kept.sum() < 2:
+        msg = (f"{src}: only {int(kept.sum())} of {image.n_frames} frames have depth for every "
+               "keypoint; expected at least 2")  # fmt: skip
+        raise DemoFormatError(msg)
+    labels = None if image.labels is None else image.labels[kept]
+    demo = Demonstration(image.t[kept], in_base[kept], labels, src)
+    return LiftedKeypoints(demo, kept, np.where(np.isfinite(in_camera[..., 2]), depth, np.nan))
+
+
+def _camera_poses(image: ImageKeypoints, camera: PinholeCamera) -> NDArray[np.float64]:
+    """(N, 4, 4) optical frame in base [m], from the keypoints file or the camera file."""
+    if (image.T_camera_in_base is None) == (camera.T_camera_in_base is None):
+        where = "both" if image.T_camera_in_base is not None else "neither"
+        msg = (f"{image.source}: field 'T_camera_in_base': given in {where} the camera file and "
+               "the keypoints file, expected exactly one")  # fmt: skip
+        raise CameraFormatError(msg)
+    if camera.T_camera_in_base is not None:
+        return np.broadcast_to(camera.T_camera_in_base, (image.n_frames, 4, 4))
+    try:
+        return check_poses(image.T_camera_in_base, name=f"{image.source}: field 'T_camera_in_base'")
+    except ValueError as error:
+        raise DemoFormatError(str(error)) from None
 
 
 def poses_from_keypoints(

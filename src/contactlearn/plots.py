@@ -51,6 +51,56 @@ def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
     return written
 
 
+# --- lifting (contactlearn lift --plot) -----------------------------------------------------
+
+
+def plot_lift(path: str | os.PathLike[str], image: Any, lifted: Any, camera: Any) -> Path:
+    """Draw a lifting: the keypoints on the image plane, and in 3-D with the camera.
+
+    Parameters
+    ----------
+    path : image file (PNG by suffix); written via a temp file, then renamed
+    image : contactlearn.demo.ImageKeypoints
+    lifted : contactlearn.keypoints.LiftedKeypoints of ``image``
+    camera : contactlearn.camera.PinholeCamera
+
+    Returns
+    -------
+    Path of the written file
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    fig = plt.figure(figsize=(12, 5.5))
+    flat = fig.add_subplot(1, 2, 1)
+    space = fig.add_subplot(1, 2, 2, projection="3d")
+    keypoints = lifted.demo.keypoints
+    for k in range(image.pixels.shape[1]):
+        colour = plt.get_cmap("tab10")(k % 10)
+        uv = image.pixels[:, k]
+        flat.plot(uv[lifted.kept, 0], uv[lifted.kept, 1], ".", ms=2, color=colour, label=f"kp{k}")
+        flat.plot(uv[~lifted.kept, 0], uv[~lifted.kept, 1], "x", ms=4, color=colour)
+        space.plot(*keypoints[:, k].T, ".", ms=2, color=colour)
+    if camera.width is not None:
+        flat.set_xlim(-0.5, camera.width - 0.5)
+        flat.set_ylim(camera.height - 0.5, -0.5)
+    else:
+        flat.invert_yaxis()
+    flat.set_aspect("equal")
+    flat.set(xlabel="u [px]", ylabel="v [px]",
+             title=f"image: {lifted.n_dropped} of {image.n_frames} frames dropped (x: no depth)")  # fmt: skip
+    flat.legend(loc="upper right", fontsize=8)
+    T = image.T_camera_in_base[0] if image.T_camera_in_base is not None else camera.T_camera_in_base
+    reach = np.linalg.norm(keypoints[0, 0] - T[:3, 3])  # the optical axis is drawn to 30 % of it
+    space.plot(*T[:3, 3], "k^", ms=8, label="camera")
+    space.plot(*np.stack([T[:3, 3], T[:3, 3] + 0.3 * reach * T[:3, 2]]).T, "k-", lw=1)
+    space.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="keypoints in the base frame")
+    space.legend(loc="upper right", fontsize=8)
+    _equal_3d(space)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 # --- segmentation (contactlearn segment --plot, fit --plot) ---------------------------------
 
 

@@ -3,6 +3,8 @@
 - Demonstrations (:func:`cable_demo`, :func:`rake_demo`): keypoints with seeded noise, labels =
   the true segment, and the true constraint parameters per mode, in the layout of
   :mod:`contactlearn.constraints`.
+- Camera views (:func:`image_keypoints`): a demonstration's keypoints as an RGB-D camera sees
+  them (pixels and depth, with seeded noise), for the lifting to 3-D.
 - Online streams (:func:`cable_model` / :func:`cable_stream`, :func:`rake_model` /
   :func:`rake_stream`): a task model built from known geometry and a 500 Hz stream of object
   poses and external wrenches generated from it, for the monitor and the controller.
@@ -16,8 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from .demo import Demonstration
-from .geometry import pose_from_rotation_translation, poses_from_positions, transform_points
+from .camera import PinholeCamera
+from .demo import Demonstration, ImageKeypoints
+from .geometry import invert_pose, pose_from_rotation_translation, poses_from_positions, transform_points
 from .model import Mode, TaskModel
 
 Array = NDArray[np.float64]
@@ -328,3 +331,39 @@ def rake_stream(
     wrenches[:, 3:] += rng.normal(0.0, 0.1 * noise, (len(wrenches), 3))
     poses = np.vstack(paths)
     return Stream(np.arange(len(poses)) / RATE, poses, wrenches, np.concatenate(labels))
+
+
+def image_keypoints(
+    demo: Demonstration,
+    camera: PinholeCamera,
+    T_camera_in_base: Array | None = None,
+    *,
+    pixel_noise: float = 0.0,
+    depth_noise: float = 0.0,
+    seed: int = 0,
+) -> ImageKeypoints:
+    """A demonstration's keypoints seen by a camera: pixels and depth per keypoint.
+
+    Parameters
+    ----------
+    demo : Demonstration, keypoints (N, K, 3) in the base frame [m]
+    camera : PinholeCamera; its ``T_camera_in_base`` unless one is given per frame
+    T_camera_in_base : (N, 4, 4) optical frame in base [m] per frame (a camera on a moving
+        wrist), stored with the keypoints; None: the camera's own pose
+    pixel_noise : [px] standard deviation added to u and v
+    depth_noise : [m] standard deviation added to the depth
+    seed : seeds the noise
+
+    Returns
+    -------
+    ImageKeypoints with the demo's times and labels
+    """
+    rng = np.random.default_rng(seed)
+    n, k = demo.keypoints.shape[:2]
+    T = np.broadcast_to(camera.T_camera_in_base if T_camera_in_base is None else T_camera_in_base, (n, 4, 4))
+    in_camera = transform_points(invert_pose(T)[:, None], demo.keypoints)
+    pixels, depth = camera.project(in_camera)
+    pixels = pixels + rng.normal(scale=pixel_noise, size=pixels.shape)
+    depth = depth + rng.normal(scale=depth_noise, size=depth.shape)
+    per_frame = None if T_camera_in_base is None else np.array(T)
+    return ImageKeypoints(demo.t, pixels, depth, None, demo.labels, per_frame, f"{demo.source} (camera view)")

@@ -274,6 +274,30 @@ def chi_quantile(probability: float, dof: int) -> float:
 AXIS_POINT_SPACING = 0.1
 #: Weight [1/m^2] of the ridge that keeps lengths the data leave flat finite (see ``Radius``).
 RIDGE = 1e-10
+#: A contact's object-frame points (edge, hinge or contact point) lie within OBJECT_REACH times
+#: the keypoints' extent (their largest distance from their mean, the object origin) plus
+#: OBJECT_MARGIN [m] of the origin: keypoints may sit an object's size away from the contact.
+OBJECT_REACH = 2.0
+OBJECT_MARGIN = 0.1
+
+
+def on_object(cls: type[Constraint], params: Params, keypoints: Array | None) -> bool:
+    """Whether a contact's object-frame points are on the object (see ``OBJECT_REACH``).
+
+    A smooth stretch of motion can be explained by an edge or a pivot a metre from the object,
+    or by points at infinity, which it never touched. With one tracked point (``keypoints``
+    None) there is no extent and no object-frame contact point: always True.
+
+    Parameters
+    ----------
+    params : the fit's parameters; those of ``frame="object"`` are points [m]
+    keypoints : (K, 3) object frame [m], centred at the object origin, or None
+    """
+    if keypoints is None:
+        return True
+    reach = OBJECT_REACH * float(np.linalg.norm(keypoints, axis=1).max()) + OBJECT_MARGIN
+    points = [np.asarray(params[p.name]) for p in cls.params if p.frame == "object" and not p.unit_norm]
+    return all(float(np.linalg.norm(point)) <= reach for point in points)
 
 
 def axis_gauge(p0: ca.SX, p1: ca.SX) -> ca.SX:

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
-from .base import Array, chi_quantile
+from .base import Array, chi_quantile, on_object
 from .fit import ConstraintFit, _check_groups, fit_constraint, held_out_residuals
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
@@ -139,13 +139,16 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
               groups: Array) -> tuple[float, float]:  # fmt: skip
     """Held-out residual scale per row and the white noise of the residual rows, [m] each.
 
-    A fit singular on these frames gets an infinite scale: it explains nothing.
+    A fit singular on these frames, or whose contact is off the object (:func:`~.base.on_object`),
+    gets an infinite scale: it explains nothing.
     """
     cls = get_constraint(name)
     try:
         screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
                                 uncertainty=False)  # fmt: skip
     except FitError:
+        return float("inf"), 1.0
+    if not on_object(cls, screen.params, keypoints):
         return float("inf"), 1.0
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..constraints import Constraint, Params
+from ..constraints.base import on_object
 from ..segments import Array, Labels, Mask
 
 
@@ -102,10 +103,12 @@ def _undescribed_dofs(constraint: type[Constraint], distances: Array, frames: Fr
 
 
 def plausible(fits: list[ModeFit], labels: Labels, frames: Frames, share: float) -> bool:
-    """Every constrained mode is seen for ``min_duration`` (:func:`observed_time`) and explained
-    by its constraint, and no two neighbouring modes are one contact (each one's constraint
-    explaining the other's frames)."""
+    """Every constrained mode is seen for ``min_duration`` (:func:`observed_time`), touches the
+    object (:func:`on_object`) and is explained by its constraint, and no two neighbouring
+    modes are one contact (each one's constraint explaining the other's frames)."""
     masks = [labels == mode for mode in range(1, len(fits) + 1)]
+    if not all(on_object(fit.constraint, fit.params, frames.keypoints) for fit in fits):
+        return False
     if any(observed_time(frames.t[mask], frames.max_gap) < frames.min_duration for mask in masks):
         return False
     if not all(_explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)):

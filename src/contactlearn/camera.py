@@ -1,0 +1,244 @@
+"""The RGB-D camera: pixels and depth to 3-D points and back, depth sampling, its JSON file.
+
+Conventions (those of OpenCV, ROS ``*_optical_frame`` and the RealSense SDK): a pixel
+``(u, v)`` [px] counts right and down from the centre of the top-left pixel; the camera's
+optical frame has x right, y down and z forward along the optical axis; *depth* is a point's z
+in that frame [m] (what a depth image aligned to the colour image stores), not its range along
+the ray. Lens distortion is not modelled: undistort the pixels first (a RealSense D435's
+colour stream reports none).
+
+Camera file (versioned JSON, ``save``/``load``)::
+
+    {"format": "contactlearn.camera", "version": 1,
+     "fx": 615.3, "fy": 615.1, "cx": 322.4, "cy": 241.7, "width": 640, "height": 480,
+     "T_camera_in_base": [[...], [...], [...], [0, 0, 0, 1]]}
+
+``width``/``height`` and ``T_camera_in_base`` (the optical frame in the robot base frame, 4x4)
+are optional; a camera on a moving wrist gives its pose per frame with the keypoints instead.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import CameraFormatError
+from .fileio import write_text_atomic
+from .geometry import check_pose
+
+Array = NDArray[np.float64]
+
+FORMAT = "contactlearn.camera"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """A pinhole camera: focal lengths and principal point [px], optional image size and pose.
+
+    Attributes
+    ----------
+    fx, fy : float [px]
+        Focal lengths.
+    cx, cy : float [px]
+        Principal point.
+    width, height : int or None [px]
+        Image size; pixels outside it have no depth.
+    T_camera_in_base : (4, 4) optical frame in base frame [m], or None when given per frame.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int | None = None
+    height: int | None = None
+    T_camera_in_base: Array | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("fx", "fy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0.0 < value < math.inf):
+                msg = f"camera: field '{name}': expected a positive focal length [px], got {value!r}"
+                raise CameraFormatError(msg)
+        for name in ("cx", "cy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)):
+                msg = f"camera: field '{name}': expected a finite principal point [px], got {value!r}"
+                raise CameraFormatError(msg)
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not (isinstance(value, int) and value > 0)):
+                msg = f"camera: field '{name}': expected a positive integer [px], got {value!r}"
+                raise CameraFormatError(msg)
+        if self.T_camera_in_base is not None:
+            try:
+                pose = check_pose(self.T_camera_in_base, name="camera: field 'T_camera_in_base'")
+            except (TypeError, ValueError) as error:
+                raise CameraFormatError(str(error)) from None
+            object.__setattr__(self, "T_camera_in_base", pose)
+
+    def lift(self, pixels: ArrayLike, depth: ArrayLike) -> Array:
+        """Back-project pixels with their depth into the optical frame.
+
+        Parameters
+        ----------
+        pixels : (..., 2) [px]
+        depth : (...) [m], z in the optical frame; 0, negative or NaN: no depth
+
+        Returns
+        -------
+        (..., 3) points in the optical frame [m]; NaN where there is no depth.
+        """
+        uv = np.asarray(pixels, dtype=np.float64)
+        z = np.asarray(depth, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            z = np.where(z > 0.0, z, np.nan)
+        x = (uv[..., 0] - self.cx) / self.fx * z
+        y = (uv[..., 1] - self.cy) / self.fy * z
+        return np.stack([x, y, z], axis=-1)
+
+    def project(self, points: ArrayLike) -> tuple[Array, Array]:
+        """Project points of the optical frame to pixels.
+
+        Parameters
+        ----------
+        points : (..., 3) optical frame [m], in front of the camera (z > 0)
+
+        Returns
+        -------
+        pixels : (..., 2) [px]
+        depth : (...) [m]
+        """
+        p = np.asarray(points, dtype=np.float64)
+        z = p[..., 2]
+        uv = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+        return uv, z
+
+    def inside(self, pixels: ArrayLike) -> NDArray[np.bool_]:
+        """(...) True where a pixel (..., 2) [px] lies on the image (everywhere if no size)."""
+        uv = np.asarray(pixels, dtype=np.float64)
+        ok = np.all(np.isfinite(uv), axis=-1)
+        if self.width is not None and self.height is not None:
+            with np.errstate(invalid="ignore"):
+                ok &= (uv[..., 0] > -0.5) & (uv[..., 0] < self.width - 0.5)
+                ok &= (uv[..., 1] > -0.5) & (uv[..., 1] < self.height - 0.5)
+        return ok
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"format": FORMAT, "version": VERSION, "fx": self.fx, "fy": self.fy,
+                                "cx": self.cx, "cy": self.cy}  # fmt: skip
+        if self.width is not None:
+            data["width"], data["height"] = self.width, self.height
+        if self.T_camera_in_base is not None:
+            data["T_camera_in_base"] = self.T_camera_in_base.tolist()
+        return data
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the camera file (atomically)."""
+        write_text_atomic(Path(path), json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PinholeCamera:
+        """Read a camera file; a wrong format, a newer version or a bad field names the field."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            msg = f"{path}: cannot read a camera JSON file ({error})"
+            raise CameraFormatError(msg) from None
+        try:
+            return cls.from_dict(data)
+        except CameraFormatError as error:
+            msg = f"{path}: {str(error).removeprefix('camera: ')}"
+            raise CameraFormatError(msg) from None
+
+    @classmethod
+    def from_dict(cls, data: Any) -> PinholeCamera:
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            found = data.get("format") if isinstance(data, dict) else type(data).__name__
+            msg = f"camera: field 'format': expected {FORMAT!r}, got {found!r}"
+            raise CameraFormatError(msg)
+        version = data.get("version")
+        if not isinstance(version, int) or not 1 <= version <= VERSION:
+            msg = f"camera: field 'version': expected an integer 1..{VERSION}, got {version!r}"
+            raise CameraFormatError(msg)
+        missing = [key for key in ("fx", "fy", "cx", "cy") if key not in data]
+        if missing:
+            msg = f"camera: field '{missing[0]}': missing (expected fx, fy, cx, cy [px])"
+            raise CameraFormatError(msg)
+        if ("width" in data) != ("height" in data):
+            msg = "camera: field 'width'/'height': expected both or neither"
+            raise CameraFormatError(msg)
+        return cls(data["fx"], data["fy"], data["cx"], data["cy"], data.get("width"), data.get("height"),
+                   data.get("T_camera_in_base"))  # fmt: skip
+
+
+def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0, 0.0, 1.0)) -> Array:
+    """The optical frame of a camera at ``eye`` looking at ``target``, ``up`` up in the image.
+
+    Parameters
+    ----------
+    eye, target : (3,) base frame [m]
+    up : (3,) base-frame direction that appears upwards in the image (not along the view)
+
+    Returns
+    -------
+    (4, 4) optical frame (x right, y down, z forward) in the base frame [m]
+    """
+    eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+    forward = target - eye
+    forward /= np.linalg.norm(forward)
+    down = (up @ forward) * forward - up
+    if np.linalg.norm(down) < 1e-9:
+        msg = "camera_looking_at: 'up' is along the view direction"
+        raise ValueError(msg)
+    down /= np.linalg.norm(down)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([np.cross(down, forward), down, forward])
+    T[:3, 3] = eye
+    return T
+
+
+def depth_at(depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2) -> Array:
+    """Depth of keypoints read from depth images: the median of the valid depths in a window.
+
+    The window of ``(2 radius + 1)²`` pixels around each keypoint's nearest pixel ignores holes
+    (0, negative or NaN), so a keypoint on an edge or a speckle keeps the object's depth.
+
+    Parameters
+    ----------
+    depth_images : (N, H, W) [m], aligned to the image the pixels come from
+    pixels : (N, K, 2) [px]
+    radius : int [px], >= 0
+
+    Returns
+    -------
+    (N, K) [m]; NaN where the window holds no valid depth or the pixel is off the image.
+    """
+    images = np.asarray(depth_images, dtype=np.float64)
+    uv = np.asarray(pixels, dtype=np.float64)
+    n, height, width = images.shape
+    offsets = np.arange(-radius, radius + 1)
+    with np.errstate(invalid="ignore"):
+        centre = np.where(np.isfinite(uv), np.rint(uv), -1e9).astype(np.int64)
+    on_image = (centre[..., 0] >= 0) & (centre[..., 0] < width)
+    on_image &= (centre[..., 1] >= 0) & (centre[..., 1] < height)
+    cols = centre[..., 0, None, None] + offsets[None, :]  # (N, K, 1, S)
+    rows = centre[..., 1, None, None] + offsets[:, None]  # (N, K, S, 1)
+    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+    frame = np.arange(n)[:, None, None, None]
+    window = images[frame, np.clip(rows, 0, height - 1), np.clip(cols, 0, width - 1)]
+    with np.errstate(invalid="ignore"):
+        window = np.where(inside & (window > 0.0), window, np.nan).reshape(*uv.shape[:2], -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN, as documented
+        depth = np.nanmedian(window, axis=-1)
+    return np.where(on_image, depth, np.nan)

@@ -1,0 +1,223 @@
+"""Lifting image keypoints to 3-D: the camera model, depth sampling, the file formats, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from contactlearn.camera import PinholeCamera, camera_looking_at, depth_at
+from contactlearn.cli import main
+from contactlearn.demo import ImageKeypoints, load_demo
+from contactlearn.errors import CameraFormatError, DemoFormatError
+from contactlearn.keypoints import lift_keypoints
+from contactlearn.pipeline import learn_task
+from contactlearn.synthetic import image_keypoints, rake_demo
+
+#: A D435-like colour camera 0.8 m above the rake's table, looking down at it from the side.
+EYE, TARGET = np.array([-0.2, -0.95, 0.75]), np.array([-0.2, -0.45, 0.02])
+
+
+def _camera(**changes) -> PinholeCamera:
+    fields = {"fx": 615.0, "fy": 612.0, "cx": 321.5, "cy": 238.0, "width": 640, "height": 480,
+              "T_camera_in_base": camera_looking_at(EYE, TARGET)} | changes  # fmt: skip
+    return PinholeCamera(**fields)
+
+
+finite = st.floats(-1.0, 1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(200.0, 2000.0), st.floats(200.0, 2000.0), finite, finite, st.floats(0.1, 5.0),
+       finite, finite)  # fmt: skip
+def test_lift_inverts_project(fx, fy, x, y, z, cx_shift, cy_shift):
+    camera = PinholeCamera(fx, fy, 320.0 + 100 * cx_shift, 240.0 + 100 * cy_shift)
+    point = np.array([x, y, z])
+    pixels, depth = camera.project(point)
+    assert np.allclose(camera.lift(pixels, depth), point, atol=1e-9)
+
+
+def test_camera_looking_at_sees_its_target_at_the_principal_point_upright():
+    camera = _camera()
+    T = camera.T_camera_in_base
+    assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3)) and np.isclose(np.linalg.det(T[:3, :3]), 1.0)
+    in_camera = np.linalg.inv(T) @ np.append(TARGET, 1.0)
+    pixels, depth = camera.project(in_camera[:3])
+    assert np.allclose(pixels, [camera.cx, camera.cy]) and np.isclose(depth, np.linalg.norm(TARGET - EYE))
+    above = np.linalg.inv(T) @ np.append(TARGET + [0.0, 0.0, 0.05], 1.0)
+    assert camera.project(above[:3])[0][1] < camera.cy  # base "up" is up in the image (smaller v)
+
+
+def test_depth_at_takes_the_median_of_valid_depths_in_the_window():
+    image = np.full((1, 9, 9), 0.8)
+    image[0, 4, 4] = 0.0  # a hole under the keypoint
+    image[0, 3, 3] = 2.0  # a speckle
+    image[0, 0:3, 6:9] = 0.0  # a region without depth
+    pixels = np.array([[[4.2, 3.8], [7.0, 1.0], [-3.0, 4.0], [np.nan, 4.0]]])
+    depth = depth_at(image, pixels, radius=1)
+    assert depth[0, 0] == pytest.approx(0.8)  # hole ignored, speckle outvoted
+    assert np.isnan(depth[0, 1])  # nothing valid in the window
+    assert np.isnan(depth[0, 2]) and np.isnan(depth[0, 3])  # off the image, no pixel
+    assert np.isnan(depth_at(image, pixels[:, :1], radius=0)[0, 0])  # radius 0: the hole itself
+
+
+def test_lifting_exact_views_gives_back_the_keypoints():
+    truth = rake_demo(seed=0, noise=0.0).demo
+    lifted = lift_keypoints(image_keypoints(truth, _camera()), _camera())
+    assert lifted.n_dropped == 0
+    assert np.allclose(lifted.demo.keypoints, truth.keypoints, atol=1e-9)
+    assert np.array_equal(lifted.demo.labels, truth.labels)
+
+
+def test_a_moving_wrist_camera_gives_its_pose_per_frame():
+    truth = rake_demo(seed=0, noise=0.0).demo
+    n = truth.n_frames
+    eyes = EYE + np.outer(np.linspace(0.0, 0.2, n), [1.0, 0.0, 0.0])
+    T = np.stack([camera_looking_at(eye, TARGET) for eye in eyes])
+    view = image_keypoints(truth, _camera(), T)
+    lifted = lift_keypoints(view, _camera(T_camera_in_base=None))
+    assert np.allclose(lifted.demo.keypoints, truth.keypoints, atol=1e-9)
+
+
+def test_frames_with_a_keypoint_without_depth_are_dropped():
+    truth = rake_demo(seed=0, noise=0.0).demo
+    view = image_keypoints(truth, _camera())
+    depth = view.depth.copy()
+    depth[10:20, 2] = 0.0  # the sensor saw nothing there
+    depth[30, 0] = np.nan
+    pixels = view.pixels.copy()
+    pixels[40, 3] = [700.0, 100.0]  # off the 640 x 480 image
+    holed = ImageKeypoints(view.t, pixels, depth, None, view.labels, None, "holes")
+    lifted = lift_keypoints(holed, _camera())
+    assert np.flatnonzero(~lifted.kept).tolist() == [*range(10, 20), 30, 40]
+    assert lifted.demo.n_frames == truth.n_frames - 12
+    assert np.allclose(lifted.demo.keypoints, truth.keypoints[lifted.kept], atol=1e-9)
+
+
+def test_depth_images_are_read_around_each_keypoint():
+    truth = rake_demo(seed=0, noise=0.0).demo
+    camera = _camera()
+    view = image_keypoints(truth, camera)
+    frames = slice(0, 12)
+    images = np.zeros((12, camera.height, camera.width), dtype=np.uint16)  # mm, as a RealSense
+    centre = np.rint(view.pixels[frames]).astype(int)
+    for i in range(12):
+        for k in range(4):
+            u, v = centre[i, k]
+            images[i, v - 3 : v + 4, u - 3 : u + 4] = np.rint(view.depth[i, k] * 1000)
+    image = ImageKeypoints(view.t[frames], view.pixels[frames], None, images * 1e-3, None, None, "imgs")
+    lifted = lift_keypoints(image, camera, depth_radius=2)
+    assert np.abs(lifted.demo.keypoints - truth.keypoints[frames]).max() < 0.0008  # mm depth steps
+
+
+def test_lifted_noisy_views_learn_the_rake_task():
+    """Pixels (0.3 px) and depth (1 mm) noise, lifted: the task is learned as from 3-D keypoints.
+
+    Seed 0: the automatic segmentation of synthetic rake demos depends on the seed whatever the
+    noise (``benchmarks/bench_synthetic.py``); this test is about the lifting."""
+    synthetic = rake_demo(seed=0, noise=0.0)
+    view = image_keypoints(synthetic.demo, _camera(), pixel_noise=0.3, depth_noise=0.001, seed=2)
+    result = learn_task([lift_keypoints(view, _camera()).demo])
+    assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
+    normal = result.fits[1].params["normal"]
+    true_normal = synthetic.truth[1]["normal"]
+    assert np.degrees(np.arccos(min(abs(normal @ true_normal), 1.0))) < 1.0
+
+
+# --- files and the CLI ---------------------------------------------------------------------------
+
+
+def _write_inputs(tmp_path, view: ImageKeypoints, camera: PinholeCamera):
+    keypoints, camera_file = tmp_path / "kp.npz", tmp_path / "camera.json"
+    view.to_npz(keypoints)
+    camera.save(camera_file)
+    return keypoints, camera_file
+
+
+def test_camera_file_round_trip(tmp_path):
+    camera = _camera()
+    camera.save(tmp_path / "c.json")
+    loaded = PinholeCamera.load(tmp_path / "c.json")
+    assert loaded.to_dict() == camera.to_dict()
+    assert json.loads((tmp_path / "c.json").read_text())["format"] == "contactlearn.camera"
+
+
+def test_cli_lift_writes_the_demonstration_and_its_figure(tmp_path, capsys):
+    truth = rake_demo(seed=0, noise=0.0).demo
+    keypoints, camera_file = _write_inputs(tmp_path, image_keypoints(truth, _camera()), _camera())
+    out = tmp_path / "demo.csv"
+    code = main(["lift", str(keypoints), "--camera", str(camera_file), "-o", str(out),
+                 "--plot", str(tmp_path / "lift.png")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert f"lifted {truth.n_frames} of {truth.n_frames} frames of 4 keypoints" in err
+    assert np.abs(load_demo(out).keypoints - truth.keypoints).max() < 1e-6  # CSV keeps 1 um
+    assert (tmp_path / "lift.png").stat().st_size > 10_000
+
+
+BAD_CAMERAS = [
+    ({"format": "other"}, "field 'format': expected 'contactlearn.camera'"),
+    ({"version": 2}, "field 'version': expected an integer 1..1"),
+    ({"fx": -1.0}, "field 'fx': expected a positive focal length"),
+    ({"cy": None}, "field 'cy': expected a finite principal point"),
+    ({"T_camera_in_base": [[1, 0], [0, 1]]}, "field 'T_camera_in_base': expected a homogeneous"),
+]
+
+
+@pytest.mark.parametrize(("change", "match"), BAD_CAMERAS)
+def test_bad_camera_file_is_one_line_error_naming_the_field(tmp_path, capsys, change, match):
+    truth = rake_demo(seed=0, noise=0.0).demo
+    keypoints, camera_file = _write_inputs(tmp_path, image_keypoints(truth, _camera()), _camera())
+    camera_file.write_text(json.dumps(_camera().to_dict() | change))
+    out = tmp_path / "demo.csv"
+    code = main(["lift", str(keypoints), "--camera", str(camera_file), "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and err.startswith(f"error: {camera_file}: ") and match in err
+    assert "\n" not in err and not out.exists()
+
+
+def _npz(tmp_path, **arrays):
+    path = tmp_path / "bad.npz"
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("arrays", "match"),
+    [
+        ({"t": np.arange(3.0)}, "missing array 'pixels'"),
+        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2))}, "exactly one of 'depth'"),
+        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 1)),
+          "depth_images": np.ones((3, 4, 4))}, "exactly one of 'depth'"),  # fmt: skip
+        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth_images": np.ones((3, 4, 4), np.uint16)},
+         "integer depths need 'depth_scale'"),  # fmt: skip
+        ({"t": np.arange(3.0), "pixels": np.zeros((3, 2, 2)), "depth": np.ones((3, 2))}, "2 keypoints"),
+        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 2))},
+         "field 'depth': expected shape (3, 1)"),  # fmt: skip
+        ({"t": np.array([0.0, 2.0, 1.0]), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 1))},
+         "field 't': expected strictly increasing"),  # fmt: skip
+    ],
+)
+def test_bad_keypoints_file_is_a_clear_error(tmp_path, arrays, match):
+    with pytest.raises(DemoFormatError, match=match.replace("(", r"\(").replace(")", r"\)")):
+        ImageKeypoints.from_npz(_npz(tmp_path, **arrays))
+
+
+def test_the_camera_pose_must_come_from_exactly_one_file():
+    view = image_keypoints(rake_demo(seed=0, noise=0.0).demo, _camera())
+    with pytest.raises(CameraFormatError, match="given in neither the camera file and the keypoints file"):
+        lift_keypoints(view, _camera(T_camera_in_base=None))
+    per_frame = ImageKeypoints(view.t, view.pixels, view.depth, None, None,
+                               np.broadcast_to(np.eye(4), (view.n_frames, 4, 4)), "both")  # fmt: skip
+    with pytest.raises(CameraFormatError, match="given in both"):
+        lift_keypoints(per_frame, _camera())
+
+
+def test_a_view_without_depth_anywhere_is_an_error():
+    view = image_keypoints(rake_demo(seed=0, noise=0.0).demo, _camera())
+    blind = ImageKeypoints(view.t, view.pixels, np.zeros_like(view.depth), None, None, None, "blind")
+    with pytest.raises(DemoFormatError, match="blind: only 0 of 450 frames have depth for every keypoint"):
+        lift_keypoints(blind, _camera())
