@@ -246,20 +246,22 @@ def _positive_number(text: str) -> float:
     return value
 
 
-def _count(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        msg = f"expected an integer >= 0, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return value
+def _integer_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        value = int(text)
+        if value < minimum:
+            msg = f"expected an integer >= {minimum}, got {text!r}"
+            raise argparse.ArgumentTypeError(msg)
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in "invalid integer value: ..."
+    return parse
 
 
-def _positive_count(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        msg = f"expected an integer >= 1, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return value
+_count = _integer_at_least(0)
+_positive_count = _integer_at_least(1)
 
 
 def _run_replay(args: argparse.Namespace) -> None:
