@@ -6,7 +6,8 @@ to evaluate; the segmentation never sees them. Times are medians of N runs of
 ``segment(..., n_modes="auto")`` on one demonstration (poses already recovered).
 
 ``penalty x`` is how robust the count is: the range of factors on the per-mode penalty
-(``min_duration`` of motion in one DOF) over which the stored count still wins.
+(``min_duration`` of motion in a third of the object's DOFs) over which the stored count
+still wins.
 """
 
 from __future__ import annotations
@@ -22,9 +23,11 @@ import numpy as np
 from contactlearn.demo import Demonstration
 from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import GMMSegmenter, segment
+from contactlearn.segmentation.segmenter import mode_penalty
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 MIN_DURATION = GMMSegmenter().min_duration  # [s] the per-mode penalty's motion time
+N_DOF = {"position": 3, "pose": 6}
 
 
 def bench_file(path: Path, repeat: int) -> dict:
@@ -46,11 +49,12 @@ def bench_file(path: Path, repeat: int) -> dict:
         refine=False,
     )
     expected = int(reference.max()) + 1
+    penalty = mode_penalty(MIN_DURATION, t, N_DOF[kp.pose_kind])
     return {
         "file": path.stem,
         "modes": seg.n_modes,
         "expected": expected,
-        "penalty_range": penalty_range(seg.scores, expected, MIN_DURATION / np.median(np.diff(t))),
+        "penalty_range": penalty_range(seg.scores, expected, penalty),
         "agreement": float(np.mean(seg.labels == reference)),
         "paper_agreement": float(np.mean(paper.labels == reference)),
         "time_ms": 1e3 * float(np.median(times)),

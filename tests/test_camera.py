@@ -113,18 +113,16 @@ def test_depth_images_are_read_around_each_keypoint():
     assert np.abs(lifted.demo.keypoints - truth.keypoints[frames]).max() < 0.0008  # mm depth steps
 
 
-def test_lifted_noisy_views_learn_the_rake_task():
-    """Pixels (0.3 px) and depth (1 mm) noise, lifted: the task is learned as from 3-D keypoints.
-
-    Seed 0: the automatic segmentation of synthetic rake demos depends on the seed whatever the
-    noise (``benchmarks/bench_synthetic.py``); this test is about the lifting."""
-    synthetic = rake_demo(seed=0, noise=0.0)
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_lifted_noisy_views_learn_the_rake_task(seed):
+    """Pixels (0.3 px) and depth (1 mm) noise, lifted: the task is learned as from 3-D keypoints."""
+    synthetic = rake_demo(seed=seed, noise=0.0)
     view = image_keypoints(synthetic.demo, _camera(), pixel_noise=0.3, depth_noise=0.001, seed=2)
     result = learn_task([lift_keypoints(view, _camera()).demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
     normal = result.fits[1].params["normal"]
     true_normal = synthetic.truth[1]["normal"]
-    assert np.degrees(np.arccos(min(abs(normal @ true_normal), 1.0))) < 1.0
+    assert np.degrees(np.arccos(min(abs(normal @ true_normal), 1.0))) < 0.5
 
 
 # --- files and the CLI ---------------------------------------------------------------------------

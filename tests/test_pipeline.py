@@ -68,3 +68,14 @@ def test_rake_demos_share_one_object_frame_when_pooled():
     observed = second.demo.keypoints[second.poses.kept]
     assert np.abs(mapped - observed).max() < 0.004  # the common frame still explains the keypoints
     assert result.fits[1].rms < 0.003  # one edge on one plane explains both demos
+
+
+@pytest.mark.parametrize("seed", [2, 3, 5])
+def test_a_smooth_free_approach_is_not_split_off_as_a_contact(seed):
+    """Seeds whose last ~3 s of free motion a line on a plane explains within the tolerance: the
+    count penalty in a third of the pose's 6 DOFs keeps them free (in one DOF it split them)."""
+    synthetic = rake_demo(seed=seed)
+    result = learn_task([synthetic.demo])
+    assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
+    labels = result.demos[0].segmentation.labels
+    assert np.mean(labels == synthetic.demo.labels[result.demos[0].poses.kept]) > 0.9

@@ -27,8 +27,9 @@
    settle.
 
    ``n_modes="auto"`` scores each count M by its least cost plus ``M - 1`` times the cost of
-   ``min_duration`` of motion in one DOF: an extra mode must explain at least that much motion
-   that fewer modes cannot. A count is rejected (score ``inf``) when a constrained mode's
+   ``min_duration`` of motion in a third of the object's DOFs (one for positions, two for
+   poses; :func:`~.segmenter.mode_penalty`): an extra mode must explain at least that much
+   motion that fewer modes cannot. A count is rejected (score ``inf``) when a constrained mode's
    constraint explains less than ``min_explained`` of that mode's motion or the mode is seen
    for less than ``min_duration`` (gaps in the frames counted as at most ``max_gap``), or when two
    neighbouring modes are one contact (each one's constraint explaining that much of the

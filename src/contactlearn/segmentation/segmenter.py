@@ -53,8 +53,8 @@ class GMMSegmenter(BaseEstimator):
         constraint's rows). 3 mm is three times the ~1 mm noise of the camera keypoints, and the
         rigid-fit gate of the keypoints themselves.
     min_duration : float [s]
-        Shortest mode, and the time of motion (in one DOF) an extra mode must explain to be
-        worth it. A demonstrator holds each contact for several seconds so that it can be
+        Shortest mode, and the time of motion (in a third of the object's DOFs) an extra mode
+        must explain to be worth it. A demonstrator holds each contact for several seconds so that it can be
         learned (5-15 s in the shared demonstrations), while free hand motion lines up with a
         sphere or a plane by chance for a second or two; 2.5 s lies between.
     min_motion : float [m]
@@ -305,7 +305,7 @@ class GMMSegmenter(BaseEstimator):
                 break
             labels = new_labels
             fits = [refit(fit, labels == m, frames) for m, fit in enumerate(fits, 1)]
-        per_mode = self.min_duration / np.median(np.diff(frames.t))
+        per_mode = mode_penalty(self.min_duration, frames.t, frames.n_dof)
         score = cost[np.arange(len(labels)), labels].sum() + (n_modes - 1) * per_mode
         if not plausible(fits, labels, frames, self.min_explained):
             score = np.inf
@@ -432,6 +432,13 @@ def segment(
     """
     segmenter = GMMSegmenter(n_modes=n_modes, refine=refine, random_state=random_state, **options)
     return segmenter.fit(t, poses, pose_kind=pose_kind, keypoints=keypoints).segmentation()
+
+
+def mode_penalty(min_duration: float, t: Array, n_dof: int) -> float:
+    """Cost [DOF x frames] an extra mode must save: ``min_duration`` of motion in a third of the
+    object's DOFs (one for positions, two for poses; a frame's cost counts undescribed DOFs, so
+    a pose frame carries twice a position frame's)."""
+    return min_duration / float(np.median(np.diff(t))) * n_dof / 3.0
 
 
 def _first_boundary(weights: Array, min_frames: int) -> int:
