@@ -335,12 +335,32 @@ def bench_sim(*, repeats: int = 3) -> dict[str, float | str]:
     return result
 
 
+def bench_lift(*, repeats: int = 5) -> dict[str, float]:
+    """Lifting the synthetic rake's views (450 frames, 4 keypoints) to 3-D: frames per second
+    with a depth per keypoint, and with 640 x 480 depth images read in 5 x 5 windows."""
+    from .camera import PinholeCamera, camera_looking_at
+    from .demo import ImageKeypoints
+    from .keypoints import lift_keypoints
+    from .synthetic import image_keypoints, rake_demo
+
+    pose = camera_looking_at([-0.2, -0.95, 0.75], [-0.2, -0.45, 0.02])
+    camera = PinholeCamera(615.0, 612.0, 321.5, 238.0, 640, 480, pose)
+    view = image_keypoints(rake_demo(seed=0).demo, camera, pixel_noise=0.3, depth_noise=0.001)
+    images = np.full((10, 480, 640), 0.8)
+    imaged = ImageKeypoints(view.t[:10], view.pixels[:10], None, images, None, None, "bench")
+    per_keypoint = median_time(lambda: lift_keypoints(view, camera), repeats=repeats)
+    from_images = median_time(lambda: lift_keypoints(imaged, camera), repeats=repeats)
+    return {"depth_per_keypoint_frames_per_s": view.n_frames / per_keypoint,
+            "depth_images_frames_per_s": 10 / from_images}  # fmt: skip
+
+
 def run_all() -> Result:
     """Every benchmark, by section (a section that cannot run says why)."""
     return {
         "fit": bench_fit(),
         "fit_time_vs_frames_s": fit_curve(),
         "fit_only_plug_threading_3_modes": threading_fit_time() or {"skipped": "shared data absent"},
+        "lift": bench_lift(),
         "online": bench_online(),
         "replay": bench_replay(),
         "sim": bench_sim(),
