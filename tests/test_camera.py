@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from contactlearn.camera import PinholeCamera, camera_looking_at, depth_at
 from contactlearn.cli import main
@@ -90,7 +91,7 @@ def test_frames_with_a_keypoint_without_depth_are_dropped():
     depth[30, 0] = np.nan
     pixels = view.pixels.copy()
     pixels[40, 3] = [700.0, 100.0]  # off the 640 x 480 image
-    holed = ImageKeypoints(view.t, pixels, depth, None, view.labels, None, "holes")
+    holed = ImageKeypoints(view.t, pixels, depth, labels=view.labels, source="holes")
     lifted = lift_keypoints(holed, _camera())
     assert np.flatnonzero(~lifted.kept).tolist() == [*range(10, 20), 30, 40]
     assert lifted.demo.n_frames == truth.n_frames - 12
@@ -108,7 +109,7 @@ def test_depth_images_are_read_around_each_keypoint():
         for k in range(4):
             u, v = centre[i, k]
             images[i, v - 3 : v + 4, u - 3 : u + 4] = np.rint(view.depth[i, k] * 1000)
-    image = ImageKeypoints(view.t[frames], view.pixels[frames], None, images * 1e-3, None, None, "imgs")
+    image = ImageKeypoints(view.t[frames], view.pixels[frames], None, images * 1e-3, source="imgs")
     lifted = lift_keypoints(image, camera, depth_radius=2)
     assert np.abs(lifted.demo.keypoints - truth.keypoints[frames]).max() < 0.0008  # mm depth steps
 
@@ -136,11 +137,22 @@ def _write_inputs(tmp_path, view: ImageKeypoints, camera: PinholeCamera):
 
 
 def test_camera_file_round_trip(tmp_path):
-    camera = _camera()
+    camera = _camera(T_camera_in_tcp=camera_looking_at([0.0, 0.0, 0.1], [0.0, 0.2, 0.5]))
     camera.save(tmp_path / "c.json")
     loaded = PinholeCamera.load(tmp_path / "c.json")
     assert loaded.to_dict() == camera.to_dict()
     assert json.loads((tmp_path / "c.json").read_text())["format"] == "contactlearn.camera"
+
+
+def test_image_keypoints_file_round_trip(tmp_path):
+    view = image_keypoints(rake_demo(seed=0).demo, _camera(), pixel_noise=0.3)
+    wrist = ImageKeypoints(view.t, view.pixels, view.depth, labels=view.labels,
+                           T_tcp_in_base=np.broadcast_to(np.eye(4), (view.n_frames, 4, 4)))  # fmt: skip
+    wrist.to_npz(tmp_path / "kp.npz")
+    loaded = ImageKeypoints.from_npz(tmp_path / "kp.npz")
+    for field in ("t", "pixels", "depth", "labels", "T_tcp_in_base"):
+        assert np.array_equal(getattr(loaded, field), getattr(wrist, field))
+    assert loaded.depth_images is None and loaded.T_camera_in_base is None
 
 
 def test_cli_lift_writes_the_demonstration_and_its_figure(tmp_path, capsys):
@@ -204,18 +216,35 @@ def test_bad_keypoints_file_is_a_clear_error(tmp_path, arrays, match):
         ImageKeypoints.from_npz(_npz(tmp_path, **arrays))
 
 
-def test_the_camera_pose_must_come_from_exactly_one_file():
+def test_a_wrist_camera_is_placed_by_the_tcp_poses_and_the_hand_eye_calibration():
+    truth = rake_demo(seed=0, noise=0.0).demo
+    n = truth.n_frames
+    eyes = EYE + np.outer(np.linspace(0.0, 0.2, n), [-1.0, 0.0, 0.0])
+    T_camera = np.stack([camera_looking_at(eye, TARGET) for eye in eyes])
+    hand_eye = np.eye(4)
+    hand_eye[:3, :3] = Rotation.from_rotvec([0.1, -0.2, 1.5]).as_matrix()  # optical frame in the TCP
+    hand_eye[:3, 3] = [0.03, -0.06, 0.05]
+    T_tcp = T_camera @ np.linalg.inv(hand_eye)
+    view = image_keypoints(truth, _camera(), T_camera)
+    wrist = ImageKeypoints(view.t, view.pixels, view.depth, T_tcp_in_base=T_tcp, source="wrist")
+    lifted = lift_keypoints(wrist, _camera(T_camera_in_base=None, T_camera_in_tcp=hand_eye))
+    assert lifted.n_dropped == 0 and np.allclose(lifted.demo.keypoints, truth.keypoints, atol=1e-9)
+    with pytest.raises(CameraFormatError, match="wrist: field 'T_tcp_in_base': the camera file needs"):
+        lift_keypoints(wrist, _camera(T_camera_in_base=None))
+
+
+def test_the_camera_pose_must_come_from_exactly_one_source():
     view = image_keypoints(rake_demo(seed=0, noise=0.0).demo, _camera())
-    with pytest.raises(CameraFormatError, match="given in neither the camera file and the keypoints file"):
+    with pytest.raises(CameraFormatError, match="camera pose: expected exactly one of .* got none"):
         lift_keypoints(view, _camera(T_camera_in_base=None))
-    per_frame = ImageKeypoints(view.t, view.pixels, view.depth, None, None,
-                               np.broadcast_to(np.eye(4), (view.n_frames, 4, 4)), "both")  # fmt: skip
-    with pytest.raises(CameraFormatError, match="given in both"):
+    identity = np.broadcast_to(np.eye(4), (view.n_frames, 4, 4))
+    per_frame = ImageKeypoints(view.t, view.pixels, view.depth, T_camera_in_base=identity)
+    with pytest.raises(CameraFormatError, match="got the camera file's 'T_camera_in_base' and the keypoints"):
         lift_keypoints(per_frame, _camera())
 
 
 def test_a_view_without_depth_anywhere_is_an_error():
     view = image_keypoints(rake_demo(seed=0, noise=0.0).demo, _camera())
-    blind = ImageKeypoints(view.t, view.pixels, np.zeros_like(view.depth), None, None, None, "blind")
+    blind = ImageKeypoints(view.t, view.pixels, np.zeros_like(view.depth), source="blind")
     with pytest.raises(DemoFormatError, match="blind: only 0 of 450 frames have depth for every keypoint"):
         lift_keypoints(blind, _camera())

@@ -347,7 +347,7 @@ def bench_lift(*, repeats: int = 5) -> dict[str, float]:
     camera = PinholeCamera(615.0, 612.0, 321.5, 238.0, 640, 480, pose)
     view = image_keypoints(rake_demo(seed=0).demo, camera, pixel_noise=0.3, depth_noise=0.001)
     images = np.full((10, 480, 640), 0.8)
-    imaged = ImageKeypoints(view.t[:10], view.pixels[:10], None, images, None, None, "bench")
+    imaged = ImageKeypoints(view.t[:10], view.pixels[:10], None, images, source="bench")
     per_keypoint = median_time(lambda: lift_keypoints(view, camera), repeats=repeats)
     from_images = median_time(lambda: lift_keypoints(imaged, camera), repeats=repeats)
     return {"depth_per_keypoint_frames_per_s": view.n_frames / per_keypoint,

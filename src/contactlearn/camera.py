@@ -13,8 +13,10 @@ Camera file (versioned JSON, ``save``/``load``)::
      "fx": 615.3, "fy": 615.1, "cx": 322.4, "cy": 241.7, "width": 640, "height": 480,
      "T_camera_in_base": [[...], [...], [...], [0, 0, 0, 1]]}
 
-``width``/``height`` and ``T_camera_in_base`` (the optical frame in the robot base frame, 4x4)
-are optional; a camera on a moving wrist gives its pose per frame with the keypoints instead.
+``width``/``height``, ``T_camera_in_base`` (the optical frame in the robot base frame, 4x4) and
+``T_camera_in_tcp`` (in the robot's TCP frame: the hand-eye calibration of a wrist camera) are
+optional; a camera on a moving wrist gets its pose per frame from the keypoints file, as
+``T_camera_in_base`` or as the robot's ``T_tcp_in_base`` (then composed with ``T_camera_in_tcp``).
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class PinholeCamera:
     width, height : int or None [px]
         Image size; pixels outside it have no depth.
     T_camera_in_base : (4, 4) optical frame in base frame [m], or None when given per frame.
+    T_camera_in_tcp : (4, 4) optical frame in the TCP frame [m] (a wrist camera), or None.
     """
 
     fx: float
@@ -62,6 +65,7 @@ class PinholeCamera:
     width: int | None = None
     height: int | None = None
     T_camera_in_base: Array | None = None
+    T_camera_in_tcp: Array | None = None
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy"):
@@ -79,12 +83,13 @@ class PinholeCamera:
             if value is not None and (isinstance(value, bool) or not (isinstance(value, int) and value > 0)):
                 msg = f"camera: field '{name}': expected a positive integer [px], got {value!r}"
                 raise CameraFormatError(msg)
-        if self.T_camera_in_base is not None:
-            try:
-                pose = check_pose(self.T_camera_in_base, name="camera: field 'T_camera_in_base'")
-            except (TypeError, ValueError) as error:
-                raise CameraFormatError(str(error)) from None
-            object.__setattr__(self, "T_camera_in_base", pose)
+        for name in ("T_camera_in_base", "T_camera_in_tcp"):
+            if getattr(self, name) is not None:
+                try:
+                    pose = check_pose(getattr(self, name), name=f"camera: field '{name}'")
+                except (TypeError, ValueError) as error:
+                    raise CameraFormatError(str(error)) from None
+                object.__setattr__(self, name, pose)
 
     def lift(self, pixels: ArrayLike, depth: ArrayLike) -> Array:
         """Back-project pixels with their depth into the optical frame.
@@ -138,8 +143,9 @@ class PinholeCamera:
                                 "cx": self.cx, "cy": self.cy}  # fmt: skip
         if self.width is not None:
             data["width"], data["height"] = self.width, self.height
-        if self.T_camera_in_base is not None:
-            data["T_camera_in_base"] = self.T_camera_in_base.tolist()
+        for name in ("T_camera_in_base", "T_camera_in_tcp"):
+            if getattr(self, name) is not None:
+                data[name] = getattr(self, name).tolist()
         return data
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -178,7 +184,7 @@ class PinholeCamera:
             msg = "camera: field 'width'/'height': expected both or neither"
             raise CameraFormatError(msg)
         return cls(data["fx"], data["fy"], data["cx"], data["cy"], data.get("width"), data.get("height"),
-                   data.get("T_camera_in_base"))  # fmt: skip
+                   data.get("T_camera_in_base"), data.get("T_camera_in_tcp"))  # fmt: skip
 
 
 def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0, 0.0, 1.0)) -> Array:

@@ -8,8 +8,9 @@ A ``label`` column is kept as a reference only; segmentation never reads it unle
 Image keypoints (NPZ, before lifting to 3-D; :class:`ImageKeypoints`): ``t`` (N,), ``pixels``
 (N, K, 2) [px], and either ``depth`` (N, K) [m] per keypoint or ``depth_images`` (N, H, W)
 aligned to the pixels (metres, or integers with ``depth_scale`` [m per unit], 0.001 for a
-RealSense); optionally ``labels`` (N,) and ``T_camera_in_base`` (4, 4) or (N, 4, 4), the
-camera's optical frame in the base frame (per frame for a camera on a moving wrist). Missing
+RealSense); optionally ``labels`` (N,), and the camera pose per frame for a camera on a moving
+wrist: ``T_camera_in_base`` (4, 4) or (N, 4, 4), the optical frame in the base frame, or the
+robot's ``T_tcp_in_base`` (4, 4) or (N, 4, 4), composed with the camera file's ``T_camera_in_tcp``. Missing
 depth is 0 or NaN; a keypoint the detector missed has NaN pixels.
 """
 
@@ -126,6 +127,7 @@ class ImageKeypoints:
     depth_images : (N, H, W) [m] or None
     labels : (N,) int or None
     T_camera_in_base : (N, 4, 4) optical frame in base frame [m], or None (from the camera file)
+    T_tcp_in_base : (N, 4, 4) robot TCP in base frame [m], or None
     source : str
     """
 
@@ -135,6 +137,7 @@ class ImageKeypoints:
     depth_images: NDArray[np.float64] | None = None
     labels: NDArray[np.int64] | None = None
     T_camera_in_base: NDArray[np.float64] | None = None
+    T_tcp_in_base: NDArray[np.float64] | None = None
     source: str = "<array>"
 
     def __post_init__(self) -> None:
@@ -149,7 +152,7 @@ class ImageKeypoints:
         path = Path(path)
         arrays = _read_npz(path, required=("t", "pixels"),
                            allowed={"t", "pixels", "depth", "depth_images", "depth_scale", "labels",
-                                    "T_camera_in_base"})  # fmt: skip
+                                    "T_camera_in_base", "T_tcp_in_base"})  # fmt: skip
         if ("depth" in arrays) == ("depth_images" in arrays):
             msg = f"{path}: expected exactly one of 'depth' (N, K) or 'depth_images' (N, H, W)"
             raise DemoFormatError(msg)
@@ -160,16 +163,17 @@ class ImageKeypoints:
             msg = f"{path}: field 'depth_scale': only for integer 'depth_images'; 'depth' is in metres"
             raise DemoFormatError(msg)
         labels = arrays.get("labels")
-        poses = arrays.get("T_camera_in_base")
-        if poses is not None and np.shape(poses) == (4, 4):
-            poses = np.broadcast_to(poses, (len(np.atleast_1d(arrays["t"])), 4, 4))
+        n = len(np.atleast_1d(arrays["t"]))
+        camera_poses = _per_frame(arrays.get("T_camera_in_base"), n)
+        tcp_poses = _per_frame(arrays.get("T_tcp_in_base"), n)
         return cls(
             np.asarray(arrays["t"], dtype=np.float64),
             np.asarray(arrays["pixels"], dtype=np.float64),
             None if "depth" not in arrays else np.asarray(arrays["depth"], dtype=np.float64),
             images,
             None if labels is None else _labels(path, labels),
-            None if poses is None else np.asarray(poses, dtype=np.float64),
+            camera_poses,
+            tcp_poses,
             str(path),
         )
 
@@ -177,10 +181,19 @@ class ImageKeypoints:
         """Write in the NPZ format above (atomically)."""
         arrays = {"t": self.t, "pixels": self.pixels}
         optional = {"depth": self.depth, "depth_images": self.depth_images, "labels": self.labels,
-                    "T_camera_in_base": self.T_camera_in_base}  # fmt: skip
+                    "T_camera_in_base": self.T_camera_in_base,
+                    "T_tcp_in_base": self.T_tcp_in_base}  # fmt: skip
         arrays.update({key: value for key, value in optional.items() if value is not None})
         with atomic_output(path) as tmp:
             np.savez_compressed(tmp, **arrays)
+
+
+def _per_frame(poses: NDArray | None, n: int) -> NDArray[np.float64] | None:
+    """(N, 4, 4) transforms from one (4, 4) or a stack (a wrong shape is left to the validation)."""
+    if poses is None:
+        return None
+    poses = np.asarray(poses, dtype=np.float64)
+    return np.broadcast_to(poses, (n, 4, 4)) if poses.shape == (4, 4) else poses
 
 
 def _depth_in_metres(path: Path, images: NDArray, scale: NDArray | None) -> NDArray[np.float64]:
@@ -208,7 +221,7 @@ def _validate_image_keypoints(image: ImageKeypoints) -> None:
     if k == 2:
         msg = f"{src}: field 'pixels': 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
         raise DemoFormatError(msg)
-    expected = {"depth": (n, k), "T_camera_in_base": (n, 4, 4), "labels": (n,)}
+    expected = {"depth": (n, k), "T_camera_in_base": (n, 4, 4), "T_tcp_in_base": (n, 4, 4), "labels": (n,)}
     for name, shape in expected.items():
         value = getattr(image, name)
         if value is not None and value.shape != shape:

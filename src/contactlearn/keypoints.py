@@ -87,7 +87,10 @@ def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius
     image : ImageKeypoints
         Pixels (N, K, 2) [px] with depth (N, K) [m] or depth images (N, H, W) [m].
     camera : PinholeCamera
-        Intrinsics; its ``T_camera_in_base`` unless ``image`` gives the camera pose per frame.
+        Intrinsics and, unless ``image`` gives the camera pose per frame, ``T_camera_in_base``.
+        The camera pose comes from exactly one of: the camera's ``T_camera_in_base``, the
+        image's ``T_camera_in_base``, or the image's ``T_tcp_in_base`` composed with the
+        camera's ``T_camera_in_tcp`` (a wrist camera on a moving robot).
     depth_radius : int [px]
         Half-width of the window a keypoint's depth is read from in a depth image (its median,
         holes ignored; see :func:`camera.depth_at`).
@@ -116,16 +119,33 @@ def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius
 
 
 def _camera_poses(image: ImageKeypoints, camera: PinholeCamera) -> NDArray[np.float64]:
-    """(N, 4, 4) optical frame in base [m], from the keypoints file or the camera file."""
-    if (image.T_camera_in_base is None) == (camera.T_camera_in_base is None):
-        where = "both" if image.T_camera_in_base is not None else "neither"
-        msg = (f"{image.source}: field 'T_camera_in_base': given in {where} the camera file and "
-               "the keypoints file, expected exactly one")  # fmt: skip
-        raise CameraFormatError(msg)
+    """(N, 4, 4) optical frame in base [m], from exactly one of the three sources."""
+    src = image.source
+    sources = {}
     if camera.T_camera_in_base is not None:
-        return np.broadcast_to(camera.T_camera_in_base, (image.n_frames, 4, 4))
+        sources["the camera file's 'T_camera_in_base'"] = np.broadcast_to(camera.T_camera_in_base,
+                                                                         (image.n_frames, 4, 4))  # fmt: skip
+    if image.T_camera_in_base is not None:
+        per_frame = _checked(image.T_camera_in_base, src, "T_camera_in_base")
+        sources["the keypoints file's 'T_camera_in_base'"] = per_frame
+    if image.T_tcp_in_base is not None:
+        if camera.T_camera_in_tcp is None:
+            msg = (f"{src}: field 'T_tcp_in_base': the camera file needs 'T_camera_in_tcp' (the "
+                   "hand-eye calibration) to place the camera")  # fmt: skip
+            raise CameraFormatError(msg)
+        tcp = _checked(image.T_tcp_in_base, src, "T_tcp_in_base")
+        sources["the keypoints file's 'T_tcp_in_base'"] = tcp @ camera.T_camera_in_tcp
+    if len(sources) != 1:
+        found = " and ".join(sources) or "none"
+        msg = (f"{src}: camera pose: expected exactly one of 'T_camera_in_base' (camera or keypoints "
+               f"file) or 'T_tcp_in_base' (keypoints file) with 'T_camera_in_tcp', got {found}")  # fmt: skip
+        raise CameraFormatError(msg)
+    return next(iter(sources.values()))
+
+
+def _checked(poses: NDArray[np.float64], src: str, field: str) -> NDArray[np.float64]:
     try:
-        return check_poses(image.T_camera_in_base, name=f"{image.source}: field 'T_camera_in_base'")
+        return check_poses(poses, name=f"{src}: field '{field}'")
     except ValueError as error:
         raise DemoFormatError(str(error)) from None
 

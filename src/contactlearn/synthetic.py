@@ -366,4 +366,5 @@ def image_keypoints(
     pixels = pixels + rng.normal(scale=pixel_noise, size=pixels.shape)
     depth = depth + rng.normal(scale=depth_noise, size=depth.shape)
     per_frame = None if T_camera_in_base is None else np.array(T)
-    return ImageKeypoints(demo.t, pixels, depth, None, demo.labels, per_frame, f"{demo.source} (camera view)")
+    return ImageKeypoints(demo.t, pixels, depth, labels=demo.labels, T_camera_in_base=per_frame,
+                          source=f"{demo.source} (camera view)")  # fmt: skip
