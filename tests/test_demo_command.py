@@ -35,6 +35,20 @@ def test_quick_demo_writes_metrics_report_figures_demo_and_model(tmp_path, capsy
     assert "cable seed 1: detection_accuracy=" in capsys.readouterr().out
 
 
+def test_pinhole_demo_also_writes_what_the_camera_saw_and_lift_reproduces_it(tmp_path, capsys):
+    assert main(["demo", "--task", "rake", "--quick", "--pinhole", "-o", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["observation"] == "pinhole RGB-D camera, lifted"
+    assert metrics["plane_normal_error_deg"] < 1.0
+    assert (tmp_path / "lift.png").stat().st_size > 10_000
+    capsys.readouterr()
+    lifted = tmp_path / "lifted.csv"
+    assert main(["lift", str(tmp_path / "keypoints.npz"), "--camera", str(tmp_path / "camera.json"),
+                 "-o", str(lifted)]) == 0  # fmt: skip
+    again, written = Demonstration.from_csv(lifted), Demonstration.from_csv(tmp_path / "demo.csv")
+    np.testing.assert_allclose(again.keypoints, written.keypoints, atol=2e-6)  # 1 um CSV rounding
+
+
 def test_demo_rejects_a_negative_seed_as_bad_usage(tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         main(["demo", "--seed", "-3", "-o", str(tmp_path)])

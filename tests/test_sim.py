@@ -402,6 +402,25 @@ def test_demo_keypoint_noise_is_as_stated(cable_demo):
     assert np.std(error) == pytest.approx(0.0015, rel=0.15)
 
 
+def test_a_pinhole_view_sees_pixels_and_depth_with_the_stated_noise():
+    """Through the camera: lateral error from 0.5 px, depth error 2 mm x z^2 along the rays."""
+    from contactlearn.sim.demonstrator import CameraSettings, workspace_view
+
+    env = RakeEnv(RakeSceneParams(), seed=0)
+    demo = record_demonstration(env, seed=0, camera=CameraSettings(view=workspace_view))
+    truth = transform_points(demo.T_object_in_base[:, None], env.keypoints_in_object)
+    view = demo.view
+    in_camera = transform_points(np.linalg.inv(view.T_camera_in_base), truth)
+    seen = transform_points(np.linalg.inv(view.T_camera_in_base), demo.keypoints)
+    z = in_camera[..., 2]
+    assert np.std((seen[..., 2] - z) / z**2) == pytest.approx(0.002, rel=0.15)  # [m at 1 m]
+    pixels, _ = view.project(seen)
+    assert np.std(pixels - view.project(in_camera)[0]) == pytest.approx(0.5, rel=0.15)
+    assert demo.image.pixels.shape[0] == len(demo.t) + demo.n_dropped  # every frame the camera saw
+    expected = 1.0 - (1.0 - 0.02) ** 4  # a frame is lost when any of its 4 keypoints is missed
+    assert demo.n_dropped / demo.image.n_frames == pytest.approx(expected, abs=0.03)
+
+
 def test_same_seed_gives_the_same_demonstration(tmp_path, cable_demo):
     _, demo = cable_demo
     again = record_demonstration(CableEnv(CableSceneParams(), seed=0), seed=0)

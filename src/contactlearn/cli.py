@@ -303,6 +303,9 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default="out", metavar="DIR")
     p.add_argument("--quick", action="store_true",
                    help="constraint-aware controller only, no perturbations (a smoke test)")
+    p.add_argument("--pinhole", action="store_true",
+                   help="observe the demonstration through a simulated RGB-D camera (pixels and "
+                        "depth, lifted to 3-D) instead of adding noise to 3-D keypoints")
     p.set_defaults(run=_run_demo)
 
 
@@ -321,16 +324,21 @@ def _run_demo(args: argparse.Namespace) -> None:
 
     from .fileio import write_text_atomic
     from .report import write_demo_report
-    from .sim.demonstrator import write_demo_csv
+    from .sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
     from .sim.episode import metrics_document, progress_total, run_demo
 
     out = Path(args.output)
     start = time.perf_counter()
+    camera = CameraSettings(view=workspace_view) if args.pinhole else None
     with tqdm(total=progress_total(quick=args.quick), unit="step", file=sys.stderr,
               desc=f"demo {args.task}", leave=False, mininterval=1.0) as bar:
-        run = run_demo(args.task, seed=args.seed, quick=args.quick, on_step=bar.update)
+        run = run_demo(args.task, seed=args.seed, quick=args.quick, camera=camera, on_step=bar.update)
     out.mkdir(parents=True, exist_ok=True)
     names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
+    if run.recording.image is not None:  # what the camera saw, for `contactlearn lift`
+        names |= {"keypoints": "keypoints.npz", "camera": "camera.json"}
+        run.recording.image.to_npz(out / names["keypoints"])
+        run.recording.view.save(out / names["camera"])
     write_demo_csv(out / names["demo"], run.recording)
     run.model.save(out / names["model"])
     document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))

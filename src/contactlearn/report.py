@@ -185,6 +185,10 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
     figures.append(("Fitted geometry (solid) against the true one (dotted)",
                     plots.plot_geometry_vs_truth(out / "geometry.png", frames, model, truth,
                                                  title=f"{run.task}: fitted vs true").name))
+    if run.recording.image is not None:
+        figures.append(("What the simulated RGB-D camera saw, and the keypoints lifted to 3-D",
+                        plots.plot_lift(out / "lift.png", run.recording.image, _lifted(run),
+                                        run.recording.view).name))
     for name, log in run.logs.items():
         title = f"{run.task}, {VARIANT_TITLES[name]}: true modes shaded, perturbations hatched"
         figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log, model,
@@ -204,6 +208,12 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
         metrics={VARIANT_TITLES[k]: v for k, v in run.metrics.items() if k in VARIANT_TITLES},
         geometry=run.metrics["geometry"], figures=figures, files=files,
     )
+
+
+def _lifted(run: Any) -> Any:
+    from .keypoints import lift_keypoints
+
+    return lift_keypoints(run.recording.image, run.recording.view)
 
 
 def _scene_text(params: Any) -> str:

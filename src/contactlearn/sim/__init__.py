@@ -8,7 +8,8 @@ until an environment is built.
 - :mod:`.robot`: :class:`CableEnv`, :class:`RakeEnv` (``reset``, ``step(T_tcp_target)``,
   ``step_hand``), :class:`Observation`, :func:`make_env`;
 - :mod:`.ground_truth`: the active constraint per step and the true geometry per mode;
-- :mod:`.demonstrator`: :func:`record_demonstration`, :func:`write_demo_csv`;
+- :mod:`.demonstrator`: :func:`record_demonstration` (3-D keypoint noise, or through a pinhole
+  RGB-D camera: :func:`workspace_view`), :func:`write_demo_csv`;
 - :mod:`.render`: :func:`render` offscreen pictures.
 
 Examples
@@ -31,6 +32,7 @@ from .demonstrator import (
     cable_strokes,
     rake_strokes,
     record_demonstration,
+    workspace_view,
     write_demo_csv,
 )
 from .ground_truth import (
@@ -68,5 +70,6 @@ __all__ = [
     "rake_constraints",
     "rake_strokes",
     "record_demonstration",
+    "workspace_view",
     "write_demo_csv",
 ]

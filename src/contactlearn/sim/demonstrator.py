@@ -1,6 +1,11 @@
 """Scripted human demonstrator: a soft, trembling hand pulls the object along strokes into and
 along the constraints; a camera sees keypoints at 25 Hz with noise and occasional misses.
 
+The camera either adds isotropic noise to each 3-D keypoint (the default), or, with
+``CameraSettings(view=...)``, is a pinhole RGB-D camera: the keypoints are projected to pixels
+with pixel noise, given a depth whose noise grows with the squared distance (as a stereo
+depth camera's), and lifted back to 3-D by :func:`contactlearn.keypoints.lift_keypoints`.
+
 The hand (:class:`~.robot.HandGains`, 200 N/m) aims 4 cm past the taut cable and 1.5 cm into
 table and border, so the contacts, not the hand, decide where the object is: the repeatability
 comes from the constraints, as the paper assumes of a human. Strokes, in time order:
@@ -27,8 +32,10 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
-from ..demo import Demonstration
-from ..geometry import pose_from_rotation_translation, transform_points
+from ..camera import PinholeCamera, camera_looking_at
+from ..demo import Demonstration, ImageKeypoints
+from ..geometry import invert_pose, pose_from_rotation_translation, transform_points
+from ..keypoints import lift_keypoints
 from .robot import CableEnv, HandGains, SimEnv, make_env
 from .scenes import RAKE_START_HEIGHT, TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
 
@@ -60,15 +67,24 @@ class CameraSettings:
     Attributes
     ----------
     rate_hz : keypoint frame rate [Hz] (a whole divisor of the 500 Hz physics rate)
-    keypoint_noise : [m] standard deviation of each keypoint coordinate (3-D RMS: x1.73)
+    keypoint_noise : [m] standard deviation of each keypoint coordinate (3-D RMS: x1.73);
+        not used with a ``view``
     missing_probability : chance that a keypoint is missing in a frame; such frames are dropped
     tremor : [m] standard deviation of the hand's slow tremor per axis (knots at 4 Hz)
+    view : a pinhole RGB-D camera with its pose (``T_camera_in_base``), or a function of the
+        true object poses (N, 4, 4) that returns one (:func:`workspace_view` points a
+        RealSense-like camera at the demonstration), or None for 3-D noise
+    pixel_noise : [px] standard deviation of u and v, with a ``view``
+    depth_noise : [m] standard deviation of the depth at 1 m, growing with its square
     """
 
     rate_hz: float = 25.0
     keypoint_noise: float = 0.0015
     missing_probability: float = 0.02
     tremor: float = 0.003
+    view: PinholeCamera | Callable[[np.ndarray], PinholeCamera] | None = None
+    pixel_noise: float = 0.5
+    depth_noise: float = 0.002
 
 
 @dataclass(frozen=True)
@@ -81,7 +97,10 @@ class SimDemonstration:
     keypoints : (N, K, 3) base [m] observed keypoints (with noise)
     labels : (N,) ground-truth mode index per frame (0, 1, 2 in time order)
     T_object_in_base : (N, 4, 4) true object pose at each frame
-    n_dropped : frames dropped because a keypoint was missing
+    n_dropped : frames dropped because a keypoint was missing (or, with a view, had no depth)
+    image : with a camera view, what it saw in every frame (pixels, depth; NaN when missed),
+        as ``contactlearn lift`` reads it; None otherwise
+    view : the camera it was seen through (with its pose), or None
     """
 
     t: np.ndarray
@@ -89,6 +108,8 @@ class SimDemonstration:
     labels: np.ndarray
     T_object_in_base: np.ndarray
     n_dropped: int
+    image: ImageKeypoints | None = None
+    view: PinholeCamera | None = None
 
     def to_demonstration(self, source: str = "<simulation>") -> Demonstration:
         """The :class:`~contactlearn.demo.Demonstration` the pipeline takes (labels kept)."""
@@ -119,6 +140,9 @@ def record_demonstration(
     env.reset()
     poses, labels, times = _play(env, strokes, _tremor(rng, strokes, camera.tremor), hand, camera)
     keypoints = transform_points(poses[:, None], env.keypoints_in_object)
+    if camera.view is not None:
+        missing = rng.random(keypoints.shape[:2]) < camera.missing_probability
+        return _seen_through(camera, keypoints, missing, poses, labels, times, rng)
     keypoints = keypoints + rng.normal(0.0, camera.keypoint_noise, keypoints.shape)
     complete = ~np.any(rng.random(keypoints.shape[:2]) < camera.missing_probability, axis=1)
     return SimDemonstration(
@@ -127,6 +151,43 @@ def record_demonstration(
         labels=labels[complete],
         T_object_in_base=poses[complete],
         n_dropped=int(np.count_nonzero(~complete)),
+    )
+
+
+def workspace_view(T_object_in_base: np.ndarray) -> PinholeCamera:
+    """A RealSense-like colour camera (640 x 480, 615 px focal length) 0.55 m behind and 0.6 m
+    above the middle of the object's path, looking at it, as a wrist camera held still.
+
+    Parameters
+    ----------
+    T_object_in_base : (N, 4, 4) object poses in the base frame [m]
+    """
+    centre = T_object_in_base[:, :3, 3].mean(axis=0)
+    pose = camera_looking_at(centre + np.array([0.0, -0.55, 0.6]), centre)
+    return PinholeCamera(615.0, 615.0, 319.5, 239.5, 640, 480, pose)
+
+
+def _seen_through(camera: CameraSettings, keypoints: np.ndarray, missing: np.ndarray,
+                  poses: np.ndarray, labels: np.ndarray, times: np.ndarray,
+                  rng: np.random.Generator) -> SimDemonstration:  # fmt: skip
+    """Keypoints (N, K, 3) base [m] through the pinhole ``camera.view``, lifted back to 3-D."""
+    view = camera.view if isinstance(camera.view, PinholeCamera) else camera.view(poses)
+    in_camera = transform_points(invert_pose(view.T_camera_in_base), keypoints)
+    pixels, depth = view.project(in_camera)
+    pixels = pixels + rng.normal(0.0, camera.pixel_noise, pixels.shape)
+    depth = depth + rng.normal(0.0, 1.0, depth.shape) * camera.depth_noise * depth**2
+    pixels[missing] = np.nan
+    image = ImageKeypoints(times, pixels, depth, labels=labels, source="simulated camera")
+    lifted = lift_keypoints(image, view)
+    kept = lifted.kept
+    return SimDemonstration(
+        t=times[kept],
+        keypoints=lifted.demo.keypoints,
+        labels=labels[kept],
+        T_object_in_base=poses[kept],
+        n_dropped=lifted.n_dropped,
+        image=image,
+        view=view,
     )
 
 

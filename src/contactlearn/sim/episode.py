@@ -601,6 +601,7 @@ def run_demo(
     *,
     seed: int = 0,
     quick: bool = False,
+    camera: Any = None,
     on_step: Callable[[int], None] | None = None,
 ) -> DemoRun:
     """Demonstrate ``task`` in a scene drawn by ``seed``, fit it, run it closed loop, measure.
@@ -611,6 +612,9 @@ def run_demo(
     seed : draws the scene (``<Task>SceneParams.sample``), the demonstrator's tremor and the
         camera and F/T noise
     quick : run only the constraint-aware controller, without perturbations (for smoke tests)
+    camera : how the demonstration is observed, a :class:`~.demonstrator.CameraSettings`
+        (default: 3-D keypoint noise; ``CameraSettings(view=workspace_view)``: a pinhole RGB-D
+        camera whose pixels and depth are lifted back to 3-D)
     on_step : progress callback, called with numbers of control steps; the total is
         :func:`progress_total`
 
@@ -627,7 +631,7 @@ def run_demo(
     params = (CableSceneParams if task == "cable" else RakeSceneParams).sample(seed)
     env = make_env(task, params, seed=seed)
     truth = env.true_constraints()
-    recording = record_demonstration(env, seed=seed)
+    recording = record_demonstration(env, seed=seed, camera=camera)
     demonstration = recording.to_demonstration(source=f"{task}_demo_seed{seed}.csv")
     fit = learn_task(
         [demonstration],
@@ -744,6 +748,7 @@ def metrics_document(run: DemoRun, *, wall_s: float | None = None) -> dict[str, 
         "task": run.task,
         "seed": run.seed,
         "scene": _jsonable(asdict(run.params)),
+        "observation": "3-D keypoints" if run.recording.view is None else "pinhole RGB-D camera, lifted",
         **main,
         **run.metrics["geometry"],
     }
