@@ -88,7 +88,7 @@ def plot_lift(path: str | os.PathLike[str], image: Any, lifted: Any, camera: Any
         flat.invert_yaxis()
     flat.set_aspect("equal")
     flat.set(xlabel="u [px]", ylabel="v [px]",
-             title=f"image: {lifted.n_dropped} of {image.n_frames} frames dropped (x: no depth)")  # fmt: skip
+             title=f"image: {lifted.n_dropped} of {image.n_frames} frames dropped (x)")  # fmt: skip
     flat.legend(loc="upper right", fontsize=8)
     T = image.T_camera_in_base[0] if image.T_camera_in_base is not None else camera.T_camera_in_base
     reach = np.linalg.norm(keypoints[0, 0] - T[:3, 3])  # the optical axis is drawn to 30 % of it
