@@ -248,3 +248,14 @@ def test_a_view_without_depth_anywhere_is_an_error():
     blind = ImageKeypoints(view.t, view.pixels, np.zeros_like(view.depth), source="blind")
     with pytest.raises(DemoFormatError, match="blind: only 0 of 450 frames have depth for every keypoint"):
         lift_keypoints(blind, _camera())
+
+
+@pytest.mark.parametrize(("pixel_noise", "depth_noise"), [(0.3, 0.0), (0.0, 0.001)], ids=["pixels", "depth"])
+def test_noise_along_some_directions_only_does_not_hide_the_hinge(pixel_noise, depth_noise):
+    """Noise lying in some directions only (across or along the rays) lets a sphere about the
+    hinge predict its frames far below the noise; that must not reject the hinge."""
+    synthetic = rake_demo(seed=0, noise=0.0)
+    view = image_keypoints(synthetic.demo, _camera(), pixel_noise=pixel_noise, depth_noise=depth_noise,
+                           seed=2)  # fmt: skip
+    result = learn_task([lift_keypoints(view, _camera()).demo])
+    assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]

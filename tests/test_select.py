@@ -124,3 +124,13 @@ def test_close_calls_flag_verdicts_within_a_quarter_of_the_bar(scores, chosen, e
     calls = close_calls(scores, chosen)
     assert [name for name, _ in calls] == [name for name, _ in expected]
     assert np.allclose([ratio for _, ratio in calls], [ratio for _, ratio in expected])
+
+
+def test_scores_below_the_measurement_noise_do_not_resolve_types():
+    from contactlearn.constraints.select import _choose
+
+    names = ["free", "radius", "point", "line_on_plane", "hinge"]
+    scores = {"free": 4.0, "radius": 0.02, "point": 0.24, "line_on_plane": 0.05, "hinge": 0.19}
+    assert _choose(names, scores) == "line_on_plane"  # 0.19 > 3 x 0.02 rejects the hinge ...
+    assert _choose(names, scores, floor=1.0) == "hinge"  # ... unless all of it is below the noise
+    assert _choose(names, {**scores, "hinge": 3.5}, floor=1.0) == "point"  # 3.5 > 3 x 1: the next tightest

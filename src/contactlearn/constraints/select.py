@@ -101,10 +101,11 @@ def select_constraint(
     demo_of = _check_groups(groups, len(poses), "selection")
     held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
             for name in names if get_constraint(name).n_rows}  # fmt: skip
-    noise = min([white_noise(_tracks(poses, kp), demo_of)] + [n for _, n in held.values()])
+    track_noise = white_noise(_tracks(poses, kp), demo_of)
+    noise = min([track_noise] + [n for _, n in held.values()])
     sigma = max(noise, tolerance / HOLD_SCORE)
     scores = {name: held[name][0] / sigma if name in held else HOLD_SCORE for name in names}
-    chosen = _choose(names, scores)
+    chosen = _choose(names, scores, floor=track_noise / sigma)
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
                          groups=groups, random_state=random_state)  # fmt: skip
     return fit, scores
@@ -125,12 +126,17 @@ def close_calls(scores: Mapping[str, float], chosen: str) -> list[tuple[str, flo
     return [(chosen, ratio)] if ratio > 1.0 / CLOSE_CALL else []
 
 
-def _choose(names: list[str], scores: dict[str, float]) -> str:
-    """The holding, unresolved type that removes the most degrees of freedom; else ``free``."""
+def _choose(names: list[str], scores: dict[str, float], floor: float = 0.0) -> str:
+    """The holding, unresolved type that removes the most degrees of freedom; else ``free``.
+
+    Scores below ``floor`` (the tracked points' own white noise, in score units) rank nothing
+    when resolving: no type predicts better than the points are measured, and one that seems
+    to (a sphere whose normal lies across the depth noise) must not reject the others.
+    """
     holding = [n for n in names if get_constraint(n).n_rows and scores[n] <= HOLD_SCORE]
     if holding:
-        best = min(scores[n] for n in holding)
-        kept = [n for n in holding if scores[n] <= RESOLVE_RATIO * best]
+        best = max(min(scores[n] for n in holding), floor)
+        kept = [n for n in holding if max(scores[n], floor) <= RESOLVE_RATIO * best]
         return max(kept, key=lambda n: (get_constraint(n).dof_removed, -scores[n]))
     return "free" if "free" in names else min(scores, key=scores.__getitem__)
 
