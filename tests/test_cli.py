@@ -147,3 +147,10 @@ def test_fit_warns_of_a_close_call_and_the_gate_decides_it(data_dir, tmp_path, c
     assert code == 0, err
     types = [m["constraint"]["type"] for m in json.loads(out.read_text())["modes"]]
     assert types == ["free", "radius", "radius"]
+
+
+def test_demo_without_the_sim_extra_is_one_line_error_before_any_progress(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now raises ImportError
+    code, err = run(capsys, "demo", "-o", str(tmp_path / "out"))
+    assert code == 1 and "install contactlearn[sim]" in one_line_error(err)
+    assert not (tmp_path / "out").exists()

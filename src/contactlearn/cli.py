@@ -326,7 +326,9 @@ def _run_demo(args: argparse.Namespace) -> None:
     from .report import write_demo_report
     from .sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
     from .sim.episode import metrics_document, progress_total, run_demo
+    from .sim.robot import import_mujoco
 
+    import_mujoco()  # a missing [sim] extra is said before the progress bar starts
     out = Path(args.output)
     start = time.perf_counter()
     camera = CameraSettings(view=workspace_view) if args.pinhole else None
