@@ -299,7 +299,7 @@ def _run_replay(args: argparse.Namespace) -> None:
 def _add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the built-in default, end to end, in simulation")
     p.add_argument("--task", choices=["cable", "rake"], default="cable")
-    p.add_argument("--seed", type=_seed, default=0, help="draws the scene and the noise (>= 0)")
+    p.add_argument("--seed", type=_count, default=0, help="draws the scene and the noise (>= 0)")
     p.add_argument("-o", "--output", default="out", metavar="DIR")
     p.add_argument("--quick", action="store_true",
                    help="constraint-aware controller only, no perturbations (a smoke test)")
@@ -307,13 +307,6 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
                    help="observe the demonstration through a simulated RGB-D camera (pixels and "
                         "depth, lifted to 3-D) instead of adding noise to 3-D keypoints")
     p.set_defaults(run=_run_demo)
-
-
-def _seed(text: str) -> int:
-    if not text.isdigit():
-        msg = f"expected a non-negative integer, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return int(text)
 
 
 def _run_demo(args: argparse.Namespace) -> None:

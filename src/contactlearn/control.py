@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
+from .checks import non_negative, positive
 from .geometry import invert_pose, wrench_adjoint
 from .model import Mode, TaskModel
 from .monitor import ContactMonitor, Estimate, MonitorBuffers
@@ -97,13 +98,13 @@ class AdmittanceController:
         self.stiffness = _positive_vector("stiffness", stiffness)
         self.mass = _positive_vector("mass", mass)
         self.damping = (
-            2.0 * _positive_scalar("damping_ratio", damping_ratio)
+            2.0 * positive("damping_ratio", damping_ratio)
             * np.sqrt(self.stiffness * self.mass)
             if damping is None
             else _positive_vector("damping", damping, allow_zero=True)
         )
         self.velocity_limit = _positive_vector("velocity_limit", velocity_limit)
-        self.max_dt = _positive_scalar("max_dt", max_dt)
+        self.max_dt = positive("max_dt", max_dt)
         self._transition_dt = math.nan
         self._inputs = np.zeros(_ADMITTANCE_INPUTS)
         self._outputs = np.zeros(22)
@@ -212,8 +213,8 @@ class TrajectoryFollower:
     ) -> None:
         self._positions = [m.trajectory_poses[:, :3, 3].copy() for m in modes]
         self._poses = [m.trajectory_poses for m in modes]
-        self.advance_distance = _positive_scalar("advance_distance", advance_distance)
-        self.advance_timeout = _positive_scalar("advance_timeout", advance_timeout)
+        self.advance_distance = positive("advance_distance", advance_distance)
+        self.advance_timeout = positive("advance_timeout", advance_timeout)
         self.mode = self.segment = -1
         self.index = 0
         self.along: Array | None = None
@@ -346,13 +347,13 @@ class ConstraintAwareController:
             raise ValueError(msg)
         self.T_object_in_tcp = T
         self._T_tcp_in_object = invert_pose(T)
-        self.alpha = _non_negative_scalar("alpha", alpha)
-        self.alpha_next = _non_negative_scalar("alpha_next", alpha_next)
+        self.alpha = non_negative("alpha", alpha)
+        self.alpha_next = non_negative("alpha_next", alpha_next)
         self.desired_wrench = bool(desired_wrench)
         self.approach_distance = (
             None
             if approach_distance is None
-            else _positive_scalar("approach_distance", approach_distance)
+            else positive("approach_distance", approach_distance)
         )
         self.wrench_limit = _positive_vector("wrench_limit", wrench_limit)
         self.admittance = AdmittanceController() if admittance is None else admittance
@@ -658,17 +659,3 @@ def _positive_vector(name: str, value: ArrayLike, *, allow_zero: bool = False) -
         msg = f"{name}: expected 6 finite numbers {bound}, got {value!r}"
         raise ValueError(msg)
     return array
-
-
-def _positive_scalar(name: str, value: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        msg = f"{name}: expected a positive number, got {value!r}"
-        raise ValueError(msg)
-    return float(value)
-
-
-def _non_negative_scalar(name: str, value: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        msg = f"{name}: expected a number >= 0, got {value!r}"
-        raise ValueError(msg)
-    return float(value)

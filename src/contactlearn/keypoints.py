@@ -115,7 +115,7 @@ def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius
         raise DemoFormatError(msg)
     labels = None if image.labels is None else image.labels[kept]
     demo = Demonstration(image.t[kept], in_base[kept], labels, src)
-    return LiftedKeypoints(demo, kept, np.where(np.isfinite(in_camera[..., 2]), depth, np.nan))
+    return LiftedKeypoints(demo, kept, in_camera[..., 2])  # the depth used: NaN where none
 
 
 def _camera_poses(image: ImageKeypoints, camera: PinholeCamera) -> NDArray[np.float64]:

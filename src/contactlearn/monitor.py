@@ -56,6 +56,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .checks import non_negative, positive, positive_int
 from .constraints import CONSTRAINT_TYPES
 from .errors import ModelFormatError
 from .geometry import invert_pose, wrench_adjoint
@@ -222,29 +223,29 @@ class ContactMonitor:
         _check_model(model)
         monitor_defaults = {**DEFAULT_MONITOR, **model.monitor}
         self.model = model
-        self.force_threshold = _positive(
+        self.force_threshold = positive(
             "force_threshold",
             monitor_defaults["force_threshold"] if force_threshold is None else force_threshold,
         )
-        self.window = _positive_int(
+        self.window = positive_int(
             "window", monitor_defaults["window"] if window is None else window
         )
         if jacobian not in ("twist", "euler"):
             msg = f"jacobian: expected 'twist' or 'euler', got {jacobian!r}"
             raise ValueError(msg)
         self.jacobian = jacobian
-        self.hysteresis = _non_negative("hysteresis", hysteresis)
-        self.switch_samples = _positive_int("switch_samples", switch_samples)
+        self.hysteresis = non_negative("hysteresis", hysteresis)
+        self.switch_samples = positive_int("switch_samples", switch_samples)
         self.pose_tolerance = (
-            None if pose_tolerance is None else _positive("pose_tolerance", pose_tolerance)
+            None if pose_tolerance is None else positive("pose_tolerance", pose_tolerance)
         )
-        self.ambiguity_angle = _non_negative("ambiguity_angle", ambiguity_angle)
-        self.hold_time = _non_negative("hold_time", hold_time)
-        self.max_force = _positive("max_force", max_force)
-        self.max_torque = _positive("max_torque", max_torque)
-        self.max_distance = _positive("max_distance", max_distance)
-        self.rigid_tol = _positive("rigid_tol", rigid_tol)
-        self.sample_period = _positive("sample_period", sample_period)
+        self.ambiguity_angle = non_negative("ambiguity_angle", ambiguity_angle)
+        self.hold_time = non_negative("hold_time", hold_time)
+        self.max_force = positive("max_force", max_force)
+        self.max_torque = positive("max_torque", max_torque)
+        self.max_distance = positive("max_distance", max_distance)
+        self.rigid_tol = positive("rigid_tol", rigid_tol)
+        self.sample_period = positive("sample_period", sample_period)
 
         self.mode_names = model.mode_names
         self._constrained = [i for i, m in enumerate(model.modes) if m.constraint.n_rows > 0]
@@ -710,31 +711,3 @@ def _check_model(model: TaskModel) -> None:
                     f"{param.size} finite number(s), got {value.tolist()!r}"
                 )
                 raise ModelFormatError(msg)
-
-
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        msg = f"{name}: expected a positive number, got {value!r}"
-        raise ValueError(msg)
-    if not math.isfinite(value):
-        msg = f"{name}: expected a finite number, got {value!r}"
-        raise ValueError(msg)
-    return float(value)
-
-
-def _non_negative(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-        msg = f"{name}: expected a number >= 0, got {value!r}"
-        raise ValueError(msg)
-    if not math.isfinite(value):
-        msg = f"{name}: expected a finite number, got {value!r}"
-        raise ValueError(msg)
-    return float(value)
-
-
-def _positive_int(name: str, value: int) -> int:
-    integral = isinstance(value, (int, float)) and math.isfinite(value) and value == int(value)
-    if isinstance(value, bool) or not integral or value < 1:
-        msg = f"{name}: expected an integer >= 1, got {value!r}"
-        raise ValueError(msg)
-    return int(value)

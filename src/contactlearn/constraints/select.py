@@ -154,7 +154,7 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
                                 uncertainty=False)  # fmt: skip
     except FitError:
         return float("inf"), 1.0
-    if not on_object(cls, screen.params, keypoints):
+    if not on_object(cls, screen.params, keypoints):  # a contact the object never touched
         return float("inf"), 1.0
     held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
     quantile = np.quantile(held_out, SCORE_QUANTILE)
