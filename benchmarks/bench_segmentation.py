@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contactlearn.demo import Demonstration
+from contactlearn.demonstration import Demonstration
 from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import GMMSegmenter, segment
 from contactlearn.segmentation.segmenter import mode_penalty

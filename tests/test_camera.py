@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from contactlearn.camera import PinholeCamera, camera_looking_at, depth_at
 from contactlearn.cli import main
-from contactlearn.demo import ImageKeypoints, load_demo
+from contactlearn.demonstration import ImageKeypoints, load_demo
 from contactlearn.errors import CameraFormatError, DemoFormatError
 from contactlearn.keypoints import lift_keypoints
 from contactlearn.pipeline import learn_task

@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from contactlearn.cli import main  # noqa: E402
-from contactlearn.demo import Demonstration  # noqa: E402
+from contactlearn.demonstration import Demonstration  # noqa: E402
 from contactlearn.model import TaskModel  # noqa: E402
 
 REQUIRED = ("detection_accuracy", "transition_latency_ms", "task_success", "max_force_n",

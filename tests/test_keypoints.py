@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contactlearn.demo import load_demo
+from contactlearn.demonstration import load_demo
 from contactlearn.errors import DemoFormatError
 from contactlearn.geometry import transform_points
 from contactlearn.keypoints import poses_from_keypoints

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from contactlearn.constraints.fit import fit_constraint
 from contactlearn.constraints.select import select_constraint
-from contactlearn.demo import load_demo
+from contactlearn.demonstration import load_demo
 from contactlearn.geometry import transform_points
 from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.pipeline import learn_task

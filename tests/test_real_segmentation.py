@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contactlearn.demo import Demonstration
+from contactlearn.demonstration import Demonstration
 from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import segment
 

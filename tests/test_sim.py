@@ -20,7 +20,7 @@ from contactlearn.constraints import (
     Radius,  # noqa: E402
     get_constraint,  # noqa: E402
 )
-from contactlearn.demo import Demonstration  # noqa: E402
+from contactlearn.demonstration import Demonstration  # noqa: E402
 from contactlearn.errors import ContactLearnError  # noqa: E402
 from contactlearn.geometry import (  # noqa: E402
     invert_pose,

@@ -64,7 +64,7 @@ def threading_demo_paths(tmp: Path) -> list[Path]:
 def bench_fit(*, repeats: int = 5) -> Result:
     """3-mode fit of two cable-threading demos: in process, and as a whole ``contactlearn fit``,
     segmented by the GMM (``--modes 3``) and on the files' labels (``--use-labels``)."""
-    from .demo import load_demo
+    from .demonstration import load_demo
     from .pipeline import learn_task
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,7 +137,7 @@ def fit_curve(sizes=SIZES) -> dict[str, dict[int, float]]:
 
 def threading_fit_time() -> dict[str, float] | None:
     """Fit-only time [s] of the 3-mode cable model from plug_threading_1+2 (stored labels)."""
-    from .demo import load_demo
+    from .demonstration import load_demo
     from .keypoints import poses_from_keypoints
 
     data = data_dir()
@@ -339,7 +339,7 @@ def bench_lift(*, repeats: int = 5) -> dict[str, float]:
     """Lifting the synthetic rake's views (450 frames, 4 keypoints) to 3-D: frames per second
     with a depth per keypoint, and with 640 x 480 depth images read in 5 x 5 windows."""
     from .camera import PinholeCamera, camera_looking_at
-    from .demo import ImageKeypoints
+    from .demonstration import ImageKeypoints
     from .keypoints import lift_keypoints
     from .synthetic import image_keypoints, rake_demo
 

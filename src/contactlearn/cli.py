@@ -39,7 +39,7 @@ def _add_fit(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_fit(args: argparse.Namespace) -> None:
-    from .demo import load_demo
+    from .demonstration import load_demo
     from .pipeline import learn_task
 
     demos = [load_demo(path) for path in args.demos]
@@ -167,7 +167,7 @@ def _add_segment(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_segment(args: argparse.Namespace) -> None:
-    from .demo import load_demo
+    from .demonstration import load_demo
     from .fileio import write_text_atomic
     from .pipeline import learn_segmentation
 
@@ -203,7 +203,7 @@ def _add_lift(sub: argparse._SubParsersAction) -> None:
 
 def _run_lift(args: argparse.Namespace) -> None:
     from .camera import PinholeCamera
-    from .demo import ImageKeypoints, save_demo
+    from .demonstration import ImageKeypoints, save_demo
     from .keypoints import lift_keypoints
 
     camera = PinholeCamera.load(args.camera)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .camera import PinholeCamera, depth_at
-from .demo import Demonstration, ImageKeypoints
+from .demonstration import Demonstration, ImageKeypoints
 from .errors import CameraFormatError, DemoFormatError
 from .geometry import check_poses, kabsch, poses_from_positions, transform_points
 

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from .constraints import get_constraint
 from .constraints.fit import ConstraintFit, fit_constraint
 from .constraints.select import select_constraint
-from .demo import Demonstration
+from .demonstration import Demonstration
 from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints

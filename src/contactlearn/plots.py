@@ -60,7 +60,7 @@ def plot_lift(path: str | os.PathLike[str], image: Any, lifted: Any, camera: Any
     Parameters
     ----------
     path : image file (PNG by suffix); written via a temp file, then renamed
-    image : contactlearn.demo.ImageKeypoints
+    image : contactlearn.demonstration.ImageKeypoints
     lifted : contactlearn.keypoints.LiftedKeypoints of ``image``
     camera : contactlearn.camera.PinholeCamera
 

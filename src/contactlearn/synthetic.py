@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from .camera import PinholeCamera
-from .demo import Demonstration, ImageKeypoints
+from .demonstration import Demonstration, ImageKeypoints
 from .geometry import invert_pose, pose_from_rotation_translation, poses_from_positions, transform_points
 from .model import Mode, TaskModel
 

@@ -33,7 +33,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
 from ..camera import PinholeCamera, camera_looking_at
-from ..demo import Demonstration, ImageKeypoints
+from ..demonstration import Demonstration, ImageKeypoints
 from ..geometry import invert_pose, pose_from_rotation_translation, transform_points
 from ..keypoints import lift_keypoints
 from .robot import CableEnv, HandGains, SimEnv, make_env
@@ -112,7 +112,7 @@ class SimDemonstration:
     view: PinholeCamera | None = None
 
     def to_demonstration(self, source: str = "<simulation>") -> Demonstration:
-        """The :class:`~contactlearn.demo.Demonstration` the pipeline takes (labels kept)."""
+        """The :class:`~contactlearn.demonstration.Demonstration` the pipeline takes (labels kept)."""
         return Demonstration(t=self.t, keypoints=self.keypoints, labels=self.labels, source=source)
 
 

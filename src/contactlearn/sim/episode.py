@@ -570,7 +570,7 @@ class DemoRun:
     task, seed : what was run
     params : the scene parameters drawn for ``seed``
     recording : the simulated demonstration (observed keypoints, true labels and poses)
-    demonstration : the same as a :class:`~contactlearn.demo.Demonstration` (labels kept as
+    demonstration : the same as a :class:`~contactlearn.demonstration.Demonstration` (labels kept as
         reference only; the fit does not read them)
     fit : the :class:`~contactlearn.pipeline.TaskFit` (model, segmentation, constraint fits)
     truth : per true mode, the scene's constraint (``SimEnv.true_constraints``)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from contactlearn.demo import Demonstration, load_demo
+from contactlearn.demonstration import Demonstration, load_demo
 from contactlearn.errors import DemoFormatError
 
 HEADER = "t,label,kp0_x,kp0_y,kp0_z"
