@@ -21,9 +21,9 @@ from .errors import (
 )
 
 _LAZY = {
-    "Demonstration": "demo",
-    "load_demo": "demo",
-    "ImageKeypoints": "demo",
+    "Demonstration": "demonstration",
+    "load_demo": "demonstration",
+    "ImageKeypoints": "demonstration",
     "PinholeCamera": "camera",
     "lift_keypoints": "keypoints",
     "poses_from_keypoints": "keypoints",
