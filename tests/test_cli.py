@@ -53,8 +53,9 @@ def test_fit_bad_demo_exits_1_and_writes_nothing(tmp_path, capsys, content, matc
 
 
 def test_fit_unknown_constraint_type(tmp_path, capsys, cable_csv):
-    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"),
-                    "--constraints", "free,spring")
+    code, err = run(
+        capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--constraints", "free,spring"
+    )
     assert code == 1 and "unknown constraint type 'spring'" in one_line_error(err)
 
 
@@ -84,7 +85,7 @@ def test_module_entry_point_runs(flags):
 
 
 def test_lengths_are_printed_in_mm_below_a_metre_else_in_metres():
-    from contactlearn.cli import _length
+    from contactlearn.cli.learn import _length
 
     assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19.4 m")
 

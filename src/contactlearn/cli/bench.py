@@ -1,0 +1,20 @@
+"""``contactlearn bench``: time the offline and online stages."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="time the offline and online stages")
+    p.add_argument("--json", action="store_true", help="print machine-readable results")
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> None:
+    import json
+
+    from ..bench import format_results, run_all
+
+    results = run_all()
+    print(json.dumps(results, indent=1, default=str) if args.json else format_results(results))

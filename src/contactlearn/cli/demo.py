@@ -1,0 +1,88 @@
+"""``contactlearn demo``: the built-in default, end to end, in simulation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ._common import count
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the built-in default, end to end, in simulation")
+    p.add_argument("--task", choices=["cable", "rake"], default="cable")
+    p.add_argument("--seed", type=count, default=0, help="draws the scene and the noise (>= 0)")
+    p.add_argument("-o", "--output", default="out", metavar="DIR")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="constraint-aware controller only, no perturbations (a smoke test)",
+    )
+    p.add_argument(
+        "--pinhole",
+        action="store_true",
+        help="observe the demonstration through a simulated RGB-D camera (pixels and "
+        "depth, lifted to 3-D) instead of adding noise to 3-D keypoints",
+    )
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> None:
+    import json
+    import time
+
+    from tqdm import tqdm
+
+    from ..fileio import write_text_atomic
+    from ..report import write_demo_report
+    from ..sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
+    from ..sim.episode import metrics_document, progress_total, run_demo
+    from ..sim.robot import import_mujoco
+
+    import_mujoco()  # a missing [sim] extra is said before the progress bar starts
+    out = Path(args.output)
+    start = time.perf_counter()
+    camera = CameraSettings(view=workspace_view) if args.pinhole else None
+    with tqdm(
+        total=progress_total(quick=args.quick),
+        unit="step",
+        file=sys.stderr,
+        desc=f"demo {args.task}",
+        leave=False,
+        mininterval=1.0,
+    ) as bar:
+        run = run_demo(args.task, seed=args.seed, quick=args.quick, camera=camera, on_step=bar.update)
+    out.mkdir(parents=True, exist_ok=True)
+    names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
+    if run.recording.image is not None:  # what the camera saw, for `contactlearn lift`
+        names |= {"keypoints": "keypoints.npz", "camera": "camera.json"}
+        run.recording.image.to_npz(out / names["keypoints"])
+        run.recording.view.save(out / names["camera"])
+    write_demo_csv(out / names["demo"], run.recording)
+    run.model.save(out / names["model"])
+    document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))
+    write_text_atomic(out / names["metrics"], json.dumps(document, indent=1) + "\n")
+    report = write_demo_report(out, run, files=list(names.values()))
+    print(_demo_summary(document))
+    print(f"wrote {report} and {', '.join(str(out / n) for n in names.values())}")
+
+
+def _demo_summary(document: dict) -> str:
+    keys = (
+        "detection_accuracy",
+        "transition_latency_ms",
+        "task_success",
+        "pivot_error_cm",
+        "plane_normal_error_deg",
+        "max_force_n",
+    )
+    parts = [
+        f"{k}={document[k]:.3g}" if isinstance(document[k], float) else f"{k}={document[k]}"
+        for k in keys
+        if k in document
+    ]
+    recoveries = [p["recovery_s"] for p in document.get("perturbations", [])]
+    if recoveries:
+        parts.append("recovery_s=" + ",".join("none" if r is None else f"{r:.2f}" for r in recoveries))
+    return f"{document['task']} seed {document['seed']}: " + " ".join(parts)

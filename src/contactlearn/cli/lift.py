@@ -1,0 +1,43 @@
+"""``contactlearn lift``: image keypoints (pixels + depth) to a 3-D demonstration."""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import count, say
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("lift", help="lift image keypoints (pixels + depth) to a 3-D demonstration")
+    p.add_argument("keypoints", metavar="KEYPOINTS.npz", help="t, pixels, depth or depth_images")
+    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="intrinsics [and pose]")
+    p.add_argument("-o", "--output", required=True, metavar="DEMO.csv", help=".csv or .npz")
+    p.add_argument(
+        "--depth-radius",
+        type=count,
+        default=2,
+        metavar="PX",
+        help="half-width of the window a depth image is read in (median, holes ignored)",
+    )
+    p.add_argument("--plot", metavar="FILE", help="draw the keypoints on the image and in 3-D (PNG)")
+    p.set_defaults(run=_run_lift)
+
+
+def _run_lift(args: argparse.Namespace) -> None:
+    from ..camera import PinholeCamera
+    from ..demonstration import ImageKeypoints, save_demo
+    from ..keypoints import lift_keypoints
+
+    camera = PinholeCamera.load(args.camera)
+    image = ImageKeypoints.from_npz(args.keypoints)
+    lifted = lift_keypoints(image, camera, depth_radius=args.depth_radius)
+    if args.plot:
+        from ..plots import plot_lift
+
+        say(f"wrote {plot_lift(args.plot, image, lifted, camera)}")
+    save_demo(lifted.demo, args.output)
+    say(
+        f"{args.keypoints}: lifted {lifted.demo.n_frames} of {image.n_frames} frames of "
+        f"{lifted.demo.n_keypoints} keypoints ({lifted.n_dropped} dropped: a keypoint without "
+        f"depth or off the image); wrote {args.output}"
+    )
