@@ -200,15 +200,32 @@ def _npz(tmp_path, **arrays):
     [
         ({"t": np.arange(3.0)}, "missing array 'pixels'"),
         ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2))}, "exactly one of 'depth'"),
-        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 1)),
-          "depth_images": np.ones((3, 4, 4))}, "exactly one of 'depth'"),  # fmt: skip
-        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth_images": np.ones((3, 4, 4), np.uint16)},
-         "integer depths need 'depth_scale'"),  # fmt: skip
+        (
+            {
+                "t": np.arange(3.0),
+                "pixels": np.zeros((3, 1, 2)),
+                "depth": np.ones((3, 1)),
+                "depth_images": np.ones((3, 4, 4)),
+            },
+            "exactly one of 'depth'",
+        ),  # fmt: skip
+        (
+            {
+                "t": np.arange(3.0),
+                "pixels": np.zeros((3, 1, 2)),
+                "depth_images": np.ones((3, 4, 4), np.uint16),
+            },
+            "integer depths need 'depth_scale'",
+        ),  # fmt: skip
         ({"t": np.arange(3.0), "pixels": np.zeros((3, 2, 2)), "depth": np.ones((3, 2))}, "2 keypoints"),
-        ({"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 2))},
-         "field 'depth': expected shape (3, 1)"),  # fmt: skip
-        ({"t": np.array([0.0, 2.0, 1.0]), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 1))},
-         "field 't': expected strictly increasing"),  # fmt: skip
+        (
+            {"t": np.arange(3.0), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 2))},
+            "field 'depth': expected shape (3, 1)",
+        ),  # fmt: skip
+        (
+            {"t": np.array([0.0, 2.0, 1.0]), "pixels": np.zeros((3, 1, 2)), "depth": np.ones((3, 1))},
+            "field 't': expected strictly increasing",
+        ),  # fmt: skip
     ],
 )
 def test_bad_keypoints_file_is_a_clear_error(tmp_path, arrays, match):

@@ -125,11 +125,13 @@ def test_learning_on_given_labels_does_not_import_scikit_learn():
 
     import contactlearn
 
-    code = ("import sys; "
-            "from contactlearn.pipeline import learn_task; "
-            "from contactlearn.synthetic import cable_demo; "
-            "learn_task([cable_demo(seed=0).demo], use_labels=True); "
-            "print(sorted(m for m in ('sklearn', 'scipy.stats') if m in sys.modules))")
+    code = (
+        "import sys; "
+        "from contactlearn.pipeline import learn_task; "
+        "from contactlearn.synthetic import cable_demo; "
+        "learn_task([cable_demo(seed=0).demo], use_labels=True); "
+        "print(sorted(m for m in ('sklearn', 'scipy.stats') if m in sys.modules))"
+    )
     env = {**os.environ, "PYTHONPATH": str(Path(contactlearn.__file__).parents[1])}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env=env)  # fmt: skip

@@ -53,8 +53,7 @@ def overdamped_step(amplitude, omega, zeta, t):
 @pytest.mark.parametrize("dt", [0.001, 0.002, 0.004])
 def test_admittance_matches_critically_damped_step_response_at_any_rate(dt):
     adm = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
-    start = g.pose_from_rotation_translation(Rotation.from_rotvec([0.3, 0, 0.5]).as_matrix(),
-                                             [0.1, 0.2, 0.3])
+    start = g.pose_from_rotation_translation(Rotation.from_rotvec([0.3, 0, 0.5]).as_matrix(), [0.1, 0.2, 0.3])
     offset = np.array([0.05, 0.0, 0.0])  # along the TCP's own x axis
     target = start.copy()
     target[:3, 3] += start[:3, :3] @ offset
@@ -89,15 +88,12 @@ def test_admittance_underdamped_and_force_responses():
     assert np.allclose(x, analytic, atol=1e-9)
     # An external push of 5 N along y gives way by F/K = 2 cm, critically damped.
     critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
-    y = run_admittance(critical, np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0], 0.002,
-                       1000)[:, 1, 3]
-    assert np.allclose(y, critically_damped_step(5.0 / 250.0, w, 0.002 * np.arange(1, 1001)),
-                       atol=1e-9)
+    y = run_admittance(critical, np.eye(4), np.eye(4), [0, 5.0, 0, 0, 0, 0], 0.002, 1000)[:, 1, 3]
+    assert np.allclose(y, critically_damped_step(5.0 / 250.0, w, 0.002 * np.arange(1, 1001)), atol=1e-9)
 
 
 def test_admittance_rotation_follows_analytic_response_for_small_angles():
-    target = g.pose_from_rotation_translation(Rotation.from_rotvec([0, 0, 0.01]).as_matrix(),
-                                              np.zeros(3))
+    target = g.pose_from_rotation_translation(Rotation.from_rotvec([0, 0, 0.01]).as_matrix(), np.zeros(3))
     critical = AdmittanceController(mass=[5, 5, 5, 0.05, 0.05, 0.05], damping_ratio=1.0)
     poses = run_admittance(critical, np.eye(4), target, np.zeros(6), 0.002, 300)
     angle = Rotation.from_matrix(poses[:, :3, :3]).as_rotvec()[:, 2]
@@ -168,8 +164,7 @@ def test_admittance_limits_hold_whatever_the_input(steps):
         assert turn <= np.linalg.norm(limit[3:]) * used + 1e-9
 
 
-RAKE_CONTROLLER = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP, alpha=4.0,
-                                            alpha_next=6.0)
+RAKE_CONTROLLER = ConstraintAwareController(rake_model(), T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0)
 RAKE_POSE = rake_stream().poses[600]
 
 
@@ -241,8 +236,7 @@ def test_cable_desired_wrench_keeps_the_cable_taut_and_approaches_the_front_pivo
 
 def rake_desired_wrench(sample, **options):
     model, stream = rake_model(), rake_stream()
-    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0,
-                                           **options)
+    controller = ConstraintAwareController(model, T_OBJECT_IN_TCP, alpha=4.0, alpha_next=6.0, **options)
     i = np.flatnonzero(stream.modes == 1)[sample]
     T_tcp, wrench_tcp = tcp_sample(stream.poses[i], stream.wrenches[i])
     out = controller.step(T_tcp, wrench_tcp, 0.002)
@@ -268,11 +262,11 @@ def test_contacts_the_demonstration_keeps_are_kept():
 
 
 def test_wrench_limit_clips_the_desired_wrench():
-    controller = ConstraintAwareController(cable_model(), T_OBJECT_IN_TCP, alpha=500.0,
-                                           wrench_limit=[10, 10, 10, 1, 1, 1])
+    controller = ConstraintAwareController(
+        cable_model(), T_OBJECT_IN_TCP, alpha=500.0, wrench_limit=[10, 10, 10, 1, 1, 1]
+    )
     plug = cable_model().modes[1].trajectory_poses[5]
-    T_tcp, wrench_tcp = tcp_sample(plug, np.array([*(12.0 * unit(CABLE_PIVOT_0 - plug[:3, 3])),
-                                                    0, 0, 0]))
+    T_tcp, wrench_tcp = tcp_sample(plug, np.array([*(12.0 * unit(CABLE_PIVOT_0 - plug[:3, 3])), 0, 0, 0]))
     out = controller.step(T_tcp, wrench_tcp, 0.002)
     assert np.max(np.abs(out.wrench_target[:3])) == pytest.approx(10.0)
     assert np.all(np.abs(out.wrench_target[3:]) <= 1.0)
@@ -293,7 +287,7 @@ def test_follower_enters_at_the_earliest_nearby_pose_then_advances_by_distance_a
     target = follower.target(1, near, 0.002)
     assert follower.index == entry and np.array_equal(target, model.modes[1].trajectory_poses[entry])
     follower.target(1, positions[entry], 0.002)  # within 1 cm: on to the first pose beyond it
-    ahead = entry + 1 + np.argmax(np.linalg.norm(positions[entry + 1:] - positions[entry], axis=1) >= 0.01)
+    ahead = entry + 1 + np.argmax(np.linalg.norm(positions[entry + 1 :] - positions[entry], axis=1) >= 0.01)
     assert follower.index == ahead
     for _ in range(int(0.5 / 0.002) + 1):  # far away and stuck: the timeout advances it
         follower.target(1, near + 1.0, 0.002)
@@ -342,7 +336,10 @@ def run_cable_loop(*, stretch, alpha_next=6.0, desired_wrench=True, steps=1000, 
     the plug on the cable; the plug starts on the demonstrated arc, stretched by ``stretch``."""
     model = cable_model()
     controller = ConstraintAwareController(
-        model, T_OBJECT_IN_TCP, alpha=PAPER_ALPHA["cable"][0], alpha_next=alpha_next,
+        model,
+        T_OBJECT_IN_TCP,
+        alpha=PAPER_ALPHA["cable"][0],
+        alpha_next=alpha_next,
         desired_wrench=desired_wrench,
     )
     start = model.modes[1].trajectory_poses[5].copy()
@@ -351,8 +348,7 @@ def run_cable_loop(*, stretch, alpha_next=6.0, desired_wrench=True, steps=1000, 
     tensions, modes = [], []
     for _ in range(steps):
         force = cable_force((T_tcp @ T_OBJECT_IN_TCP)[:3, 3])
-        wrench_tcp = g.wrench_object_to_tcp(np.concatenate([force, np.zeros(3)]), T_tcp,
-                                            T_OBJECT_IN_TCP)
+        wrench_tcp = g.wrench_object_to_tcp(np.concatenate([force, np.zeros(3)]), T_tcp, T_OBJECT_IN_TCP)
         out = controller.step(T_tcp, wrench_tcp, dt)
         T_tcp = out.pose_target
         tensions.append(np.linalg.norm(force))

@@ -14,8 +14,14 @@ from contactlearn.cli import main  # noqa: E402
 from contactlearn.demonstration import Demonstration  # noqa: E402
 from contactlearn.model import TaskModel  # noqa: E402
 
-REQUIRED = ("detection_accuracy", "transition_latency_ms", "task_success", "max_force_n",
-            "perturbations", "pivot_error_cm")
+REQUIRED = (
+    "detection_accuracy",
+    "transition_latency_ms",
+    "task_success",
+    "max_force_n",
+    "perturbations",
+    "pivot_error_cm",
+)
 
 
 def test_quick_demo_writes_metrics_report_figures_demo_and_model(tmp_path, capsys):

@@ -17,8 +17,7 @@ def write(tmp_path, text, name="d.csv"):
 
 def test_csv_round_trip(tmp_path):
     rng = np.random.default_rng(0)
-    demo = Demonstration(np.arange(20) * 0.05, rng.normal(size=(20, 4, 3)) * 0.1,
-                         np.repeat([0, 1], 10))
+    demo = Demonstration(np.arange(20) * 0.05, rng.normal(size=(20, 4, 3)) * 0.1, np.repeat([0, 1], 10))
     demo.to_csv(tmp_path / "r.csv")
     back = load_demo(tmp_path / "r.csv")
     assert np.allclose(back.keypoints, demo.keypoints, atol=1e-6)
@@ -51,8 +50,10 @@ def test_npz_round_trip(tmp_path):
         (HEADER + "\n0,0,1,nan,3\n1,0,1,2,3\n", r"row 2, field 'kp0_y': expected a finite number"),
         (HEADER + "\n0,0,1,2,3\n0,0,1,2,3\n", r"field 't': expected strictly increasing"),
         (HEADER + "\n0,0,1,2,x\n", r"row 2: expected numbers"),
-        ("t,label,kp0_x,kp0_y,kp0_z,kp1_x,kp1_y,kp1_z\n0,0,1,2,3,4,5,6\n1,0,1,2,3,4,5,6\n",
-         r"2 keypoints give neither"),
+        (
+            "t,label,kp0_x,kp0_y,kp0_z,kp1_x,kp1_y,kp1_z\n0,0,1,2,3,4,5,6\n1,0,1,2,3,4,5,6\n",
+            r"2 keypoints give neither",
+        ),
         (HEADER + "\n0,0.5,1,2,3\n1,0,1,2,3\n", r"field 'label': expected non-negative integers"),
     ],
 )

@@ -31,9 +31,14 @@ def straight_log(true_mode, mode, *, offsets=None, perturbations=(), end_error=0
         positions[:, 1] += offsets
     path = np.column_stack([np.linspace(-0.1, 0.1 * t[-1] + 0.1, 5000), np.zeros(5000), np.zeros(5000)])
     return EpisodeLog(
-        t=t, mode=np.asarray(mode), true_mode=np.asarray(true_mode),
-        poses=poses_from_positions(positions), wrench=np.zeros((n, 6)), residuals=np.zeros((n, 3)),
-        perturbations=tuple(perturbations), path=path,
+        t=t,
+        mode=np.asarray(mode),
+        true_mode=np.asarray(true_mode),
+        poses=poses_from_positions(positions),
+        wrench=np.zeros((n, 6)),
+        residuals=np.zeros((n, 3)),
+        perturbations=tuple(perturbations),
+        path=path,
         end_target=positions[-1] + [end_error, 0.0, 0.0],
     )
 
@@ -89,8 +94,14 @@ def test_recovery_waits_for_mode_monitor_and_path_and_fails_when_never_back():
 
 
 def radius_mode(index: int, center, radius: float) -> Mode:
-    return Mode(f"radius_{index}", "radius", {"center": np.asarray(center), "radius": np.asarray(radius)},
-                {}, np.zeros(2), np.stack([np.eye(4)] * 2))
+    return Mode(
+        f"radius_{index}",
+        "radius",
+        {"center": np.asarray(center), "radius": np.asarray(radius)},
+        {},
+        np.zeros(2),
+        np.stack([np.eye(4)] * 2),
+    )
 
 
 def test_geometry_errors_per_pivot_and_for_a_wrong_type():
@@ -100,8 +111,10 @@ def test_geometry_errors_per_pivot_and_for_a_wrong_type():
         {"type": "radius", "params": {"center": np.array([0.1, 0.0, 0.0]), "radius": 0.18}},
     ]
     free = Mode("free_space", "free", {}, {}, np.zeros(2), np.stack([np.eye(4)] * 2))
-    model = TaskModel((free, radius_mode(1, [0.003, 0.004, 0.0], 0.282),
-                       radius_mode(2, [0.1, 0.0, 0.006], 0.18)), pose_kind="position")
+    model = TaskModel(
+        (free, radius_mode(1, [0.003, 0.004, 0.0], 0.282), radius_mode(2, [0.1, 0.0, 0.006], 0.18)),
+        pose_kind="position",
+    )
     errors = model_geometry_errors(model, truth)
     assert errors["pivot_errors_cm"] == pytest.approx([0.5, 0.6])
     assert errors["pivot_error_cm"] == pytest.approx(0.6)
@@ -119,8 +132,9 @@ def test_model_frame_is_placed_on_the_object_by_its_keypoints():
     found = model_frame_in_object(reference, keypoints_in_object, "pose", R_object_home=np.eye(3))
     np.testing.assert_allclose(found, T_true, atol=1e-9)
     R_home = _rotation(rng)
-    point = model_frame_in_object(np.zeros((1, 3)), np.array([[0.0, 0.0, 0.1]]), "position",
-                                  R_object_home=R_home)
+    point = model_frame_in_object(
+        np.zeros((1, 3)), np.array([[0.0, 0.0, 0.1]]), "position", R_object_home=R_home
+    )
     np.testing.assert_allclose(R_home @ point[:3, :3], np.eye(3), atol=1e-12)  # base axes at home
     np.testing.assert_allclose(point[:3, 3], [0.0, 0.0, 0.1])
 
@@ -171,8 +185,16 @@ class HoldStill:
 def test_a_push_pulls_across_the_cable_with_its_size_times_the_stiffness_after_its_delay():
     env = make_env("cable", CableSceneParams(), seed=1)
     plan = PerturbationPlan("push", mode=0, delay=0.2, duration=0.6, size=0.2)
-    log = run_episode(env, HoldStill(), env.T_object_in_tcp, path=np.zeros((1, 3)),
-                      end_target=np.zeros(3), n_modes=3, plans=[plan], max_time=1.2)
+    log = run_episode(
+        env,
+        HoldStill(),
+        env.T_object_in_tcp,
+        path=np.zeros((1, 3)),
+        end_target=np.zeros(3),
+        n_modes=3,
+        plans=[plan],
+        max_time=1.2,
+    )
     (push,) = log.perturbations
     assert push.start == pytest.approx(0.2, abs=2 * DT) and push.duration == 0.6
     # The robot holds still, so its wrist sensor reads the whole push: 0.2 m x 250 N/m.
@@ -195,8 +217,9 @@ def test_the_cable_hooks_onto_pivot_1_only_where_it_runs_over_it():
     for elevation, hooks in ((0.3, False), (0.0, True)):
         env.reset()
         direction = np.cos(elevation) * towards + [0.0, 0.0, np.sin(elevation)]
-        target = pose_from_rotation_translation(np.diag([1.0, -1.0, -1.0]),
-                                                p0 + (params.radius0 + 0.02) * direction)
+        target = pose_from_rotation_translation(
+            np.diag([1.0, -1.0, -1.0]), p0 + (params.radius0 + 0.02) * direction
+        )
         for _ in range(600):
             obs = env.step_hand(target, HandGains())
             hook.update()
@@ -209,19 +232,26 @@ def cable_setup():
     """A fitted cable model (the pipeline on a simulated demonstration) and its scene."""
     env = make_env("cable", CableSceneParams.sample(5), seed=5)
     settings = TASKS["cable"]
-    fit = learn_task([record_demonstration(env, seed=5).to_demonstration()],
-                     force_threshold=settings.force_threshold, window=settings.window)
+    fit = learn_task(
+        [record_demonstration(env, seed=5).to_demonstration()],
+        force_threshold=settings.force_threshold,
+        window=settings.window,
+    )
     T = env.T_object_in_tcp @ model_frame_in_object(
-        fit.demos[0].poses.reference, env.keypoints_in_object, fit.model.pose_kind,
-        R_object_home=(env.T_tcp_home @ env.T_object_in_tcp)[:3, :3])
+        fit.demos[0].poses.reference,
+        env.keypoints_in_object,
+        fit.model.pose_kind,
+        R_object_home=(env.T_tcp_home @ env.T_object_in_tcp)[:3, :3],
+    )
     return env, fit.model, T
 
 
 @pytest.mark.parametrize(("task", "seed"), [("cable", 5), ("cable", 6), ("rake", 5), ("rake", 6)])
 def test_a_model_fitted_to_a_simulated_demo_recovers_the_scene_geometry(task, seed):
     env = make_env(task, (CableSceneParams if task == "cable" else RakeSceneParams).sample(seed), seed=seed)
-    model = fit_task([record_demonstration(env, seed=seed).to_demonstration()],
-                     modes="auto", constraints="auto")
+    model = fit_task(
+        [record_demonstration(env, seed=seed).to_demonstration()], modes="auto", constraints="auto"
+    )
     errors = model_geometry_errors(model, env.true_constraints())
     assert errors["modes_found"] == "3/3"
     if task == "cable":
@@ -237,8 +267,7 @@ def cable_episode(setup, max_time: float, *, desired_force: bool = True) -> Epis
     env, model, T = setup
     controller = _controller(model, T, TASKS["cable"], desired_force=desired_force)
     path = np.concatenate([m.trajectory_poses[:, :3, 3] for m in model.modes])
-    return run_episode(env, controller, T, path=path, end_target=path[-1], n_modes=3,
-                       max_time=max_time)
+    return run_episode(env, controller, T, path=path, end_target=path[-1], n_modes=3, max_time=max_time)
 
 
 def test_closed_loop_pulls_the_cable_taut_around_pivot_0_and_the_monitor_follows(cable_setup):

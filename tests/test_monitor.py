@@ -27,9 +27,7 @@ from contactlearn.synthetic import (
 PARAMS = {
     "radius": {"center": [0.1, -0.2, 0.05], "radius": 0.3},
     "point": {"point": [0.05, 0.0, -0.1], "center": [0.2, 0.1, 0.0]},
-    "line_on_plane": {
-        "normal": [0.0, 0.6, 0.8], "offset": 0.05, "p0": [-0.1, 0, 0], "p1": [0.1, 0.02, 0]
-    },
+    "line_on_plane": {"normal": [0.0, 0.6, 0.8], "offset": 0.05, "p0": [-0.1, 0, 0], "p1": [0.1, 0.02, 0]},
     "hinge": {"p0": [0, 0, -0.05], "p1": [0.1, 0, -0.05], "c0": [0.3, 0, 0], "c1": [0.4, 0, 0]},
 }
 TYPES = list(PARAMS)
@@ -173,8 +171,9 @@ def test_update_tcp_equals_update_with_geometry_transform():
 
 
 def run(monitor, stream):
-    estimates = [monitor.update(p, w, t=t) for p, w, t in zip(stream.poses, stream.wrenches,
-                                                               stream.t, strict=True)]
+    estimates = [
+        monitor.update(p, w, t=t) for p, w, t in zip(stream.poses, stream.wrenches, stream.t, strict=True)
+    ]
     return estimates, np.array([e.mode_index for e in estimates])
 
 
@@ -188,8 +187,7 @@ def test_cable_stream_modes_latency_and_ambiguity():
     stream = cable_stream(seed=1)
     estimates, estimated = run(ContactMonitor(cable_model()), stream)
     latencies = switch_latencies(stream.modes, estimated)
-    print(f"cable switch latency [samples]: free->radius_1 {latencies[0]}, "
-          f"radius_1->radius_2 {latencies[1]}")
+    print(f"cable switch latency [samples]: free->radius_1 {latencies[0]}, radius_1->radius_2 {latencies[1]}")
     assert latencies[0] <= 1
     # At the hook point the two cables pull the same way; the residuals can only separate
     # once the plug has swung far enough around the front pivot (~12 deg at 35 deg/s).
@@ -255,16 +253,28 @@ def test_free_space_after_window_and_hysteresis_against_chattering():
     assert modes[1299 + 7] == "radius_1" and modes[1299 + 8] == "free_space"  # window = 8
     # Two modes with the same force direction: noise alone would flip them every sample.
     same = TaskModel(
-        cable_model().modes[:2] + (cable_model().modes[1].__class__(
-            "radius_2", "radius", {"center": CABLE_PIVOT_0 + 1e-4, "radius": np.asarray(0.28)},
-            {}, np.zeros(1), np.eye(4)[None]),),
+        cable_model().modes[:2]
+        + (
+            cable_model()
+            .modes[1]
+            .__class__(
+                "radius_2",
+                "radius",
+                {"center": CABLE_PIVOT_0 + 1e-4, "radius": np.asarray(0.28)},
+                {},
+                np.zeros(1),
+                np.eye(4)[None],
+            ),
+        ),
         pose_kind="position",
     )
     sl = slice(300, 1300)
     for hysteresis, most in ((0.1, 0), (0.0, 20)):
         monitor = ContactMonitor(same, hysteresis=hysteresis, switch_samples=1)
-        modes = [monitor.update(p, w).mode_index for p, w in
-                 zip(stream.poses[sl], stream.wrenches[sl], strict=True)]
+        modes = [
+            monitor.update(p, w).mode_index
+            for p, w in zip(stream.poses[sl], stream.wrenches[sl], strict=True)
+        ]
         flips = np.count_nonzero(np.diff(modes))
         assert (flips == most) if most == 0 else (flips > most)
 
@@ -277,9 +287,7 @@ def test_defaults_come_from_the_model_and_can_be_overridden():
 
 # --- bad samples -----------------------------------------------------------------------------
 
-bad_values = st.one_of(
-    st.just(np.nan), st.just(np.inf), st.just(-np.inf), st.floats(1e4, 1e300)
-)
+bad_values = st.one_of(st.just(np.nan), st.just(np.inf), st.just(-np.inf), st.floats(1e4, 1e300))
 
 
 @settings(max_examples=60, deadline=None)
@@ -315,8 +323,9 @@ def test_bad_samples_hold_the_last_mode_then_fall_back_to_free_space():
         estimate = monitor.update(stream.poses[i], stream.wrenches[i], t=stream.t[i])
     assert estimate.mode == "radius_1"
     nan_wrench = np.full(6, np.nan)
-    held = [monitor.update(stream.poses[1000], nan_wrench, t=stream.t[999] + 0.002 * (k + 1))
-            for k in range(8)]
+    held = [
+        monitor.update(stream.poses[1000], nan_wrench, t=stream.t[999] + 0.002 * (k + 1)) for k in range(8)
+    ]
     assert [e.mode for e in held] == ["radius_1"] * 5 + ["free_space"] * 3
     assert all(not e.valid for e in held)
     stale = monitor.update(stream.poses[1000], stream.wrenches[1000], t=0.0)
@@ -335,8 +344,12 @@ def test_construction_errors_are_clear():
         ContactMonitor({})
     model = cable_model()
     broken = model.modes[1].__class__(
-        "radius_1", "radius", {"center": np.array([0.0, np.nan, 0.0]), "radius": np.asarray(0.2)},
-        {}, np.zeros(1), np.eye(4)[None],
+        "radius_1",
+        "radius",
+        {"center": np.array([0.0, np.nan, 0.0]), "radius": np.asarray(0.2)},
+        {},
+        np.zeros(1),
+        np.eye(4)[None],
     )
     with pytest.raises(ModelFormatError, match=r"modes\[1\]\.constraint\.params\.center"):
         ContactMonitor(TaskModel((model.modes[0], broken)))

@@ -138,14 +138,24 @@ def test_rake_table_normal_recovered_on_the_real_motion(data_dir, name):
 SELECTION = [
     *[pytest.param(n, ["free", "radius"], id=n) for n in ["plug_1", "plug_2", "plug_3"]],
     *[pytest.param(n, ["free", "radius"], id=n) for n in ["plug_less_1", "plug_less_2"]],
-    pytest.param("plug_less_3", ["free", "radius"], id="plug_less_3",
-                 marks=_xfail("free space on a sphere: held-out 1.4 mm < 3 mm")),  # fmt: skip
+    pytest.param(
+        "plug_less_3",
+        ["free", "radius"],
+        id="plug_less_3",
+        marks=_xfail("free space on a sphere: held-out 1.4 mm < 3 mm"),
+    ),  # fmt: skip
     pytest.param("plug_threading_1", ["free", "radius", "radius"], id="plug_threading_1"),
-    pytest.param("plug_threading_2", ["free", "radius", "radius"], id="plug_threading_2",
-                 marks=_xfail("back-pivot contact held-out 7.4 mm > 3 mm")),  # fmt: skip
+    pytest.param(
+        "plug_threading_2",
+        ["free", "radius", "radius"],
+        id="plug_threading_2",
+        marks=_xfail("back-pivot contact held-out 7.4 mm > 3 mm"),
+    ),  # fmt: skip
     *[pytest.param(n, ["free", "line_on_plane"], id=n) for n in RAKE],
-    *[pytest.param(n, ["free", "line_on_plane", "hinge"], id=n)
-      for n in ["rake_take2_hinge_1", "rake_take2_hinge_2"]],  # fmt: skip
+    *[
+        pytest.param(n, ["free", "line_on_plane", "hinge"], id=n)
+        for n in ["rake_take2_hinge_1", "rake_take2_hinge_2"]
+    ],  # fmt: skip
 ]
 
 
@@ -162,12 +172,19 @@ def test_selection_on_stored_labels(data_dir, name, expected):
 POOLED_SELECTION = [
     pytest.param(PLUG, ["free", "radius"], id="plug_1-3"),
     pytest.param(PLUG_LESS, ["free", "radius"], id="plug_less_1-3"),
-    pytest.param(THREADING, ["free", "radius", "radius"], id="plug_threading_1-2",
-                 marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm")),  # fmt: skip
+    pytest.param(
+        THREADING,
+        ["free", "radius", "radius"],
+        id="plug_threading_1-2",
+        marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm"),
+    ),  # fmt: skip
     pytest.param(RAKE[:5], ["free", "line_on_plane"], id="rake_1-5"),
     pytest.param(RAKE[5:], ["free", "line_on_plane"], id="rake_take2_1-3"),
-    pytest.param(["rake_take2_hinge_1", "rake_take2_hinge_2"], ["free", "line_on_plane", "hinge"],
-                 id="rake_take2_hinge_1-2"),  # fmt: skip
+    pytest.param(
+        ["rake_take2_hinge_1", "rake_take2_hinge_2"],
+        ["free", "line_on_plane", "hinge"],
+        id="rake_take2_hinge_1-2",
+    ),  # fmt: skip
 ]
 
 

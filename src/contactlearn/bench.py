@@ -166,6 +166,7 @@ def threading_fit_time() -> dict[str, float] | None:
 
 # --- online: monitor, controller, offline residuals ------------------------------------------
 
+
 def _median_us(function, arguments, repeats: int = 3) -> float:
     """Median wall time [us] of ``function(*a)`` over every ``a`` in ``arguments``."""
     samples = []

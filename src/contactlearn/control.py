@@ -98,8 +98,7 @@ class AdmittanceController:
         self.stiffness = _positive_vector("stiffness", stiffness)
         self.mass = _positive_vector("mass", mass)
         self.damping = (
-            2.0 * positive("damping_ratio", damping_ratio)
-            * np.sqrt(self.stiffness * self.mass)
+            2.0 * positive("damping_ratio", damping_ratio) * np.sqrt(self.stiffness * self.mass)
             if damping is None
             else _positive_vector("damping", damping, allow_zero=True)
         )
@@ -208,7 +207,10 @@ class TrajectoryFollower:
     """
 
     def __init__(
-        self, modes: tuple[Mode, ...], *, advance_distance: float = 0.01,
+        self,
+        modes: tuple[Mode, ...],
+        *,
+        advance_distance: float = 0.01,
         advance_timeout: float = 1.0,
     ) -> None:
         self._positions = [m.trajectory_poses[:, :3, 3].copy() for m in modes]
@@ -258,8 +260,10 @@ class TrajectoryFollower:
         if self.index + 1 < len(self._positions[self.segment]):
             return True
         following = self.segment + 1
-        return following <= self.mode + 1 and following < len(self._positions) and (
-            len(self._positions[following]) > 0
+        return (
+            following <= self.mode + 1
+            and following < len(self._positions)
+            and (len(self._positions[following]) > 0)
         )
 
     def _step(self) -> None:
@@ -351,9 +355,7 @@ class ConstraintAwareController:
         self.alpha_next = non_negative("alpha_next", alpha_next)
         self.desired_wrench = bool(desired_wrench)
         self.approach_distance = (
-            None
-            if approach_distance is None
-            else positive("approach_distance", approach_distance)
+            None if approach_distance is None else positive("approach_distance", approach_distance)
         )
         self.wrench_limit = _positive_vector("wrench_limit", wrench_limit)
         self.admittance = AdmittanceController() if admittance is None else admittance
@@ -368,7 +370,11 @@ class ConstraintAwareController:
         self._wrench_desired = np.zeros(9)  # F_d (6,), offset direction (3,)
         buffers = self.monitor.sample_buffers
         function = _desired_wrench_function(
-            buffers, directions, T, self.wrench_limit, self.approach_distance,
+            buffers,
+            directions,
+            T,
+            self.wrench_limit,
+            self.approach_distance,
             self.admittance.stiffness,
         )
         self._buffer, self._evaluate_wrench = function.buffer()
@@ -429,9 +435,7 @@ class ConstraintAwareController:
         pose = admittance.step(target, wrench, dt, wrench_d)
         return ControlOutput(pose, wrench_d, estimate.mode, estimate)
 
-    def _tcp_target(
-        self, mode: int, T_object: Array, dt: float, along: Array | None
-    ) -> Array:
+    def _tcp_target(self, mode: int, T_object: Array, dt: float, along: Array | None) -> Array:
         """TCP target (4, 4) in base: the follower's object target (for a position-only model
         with the orientation the TCP started with), or the last target."""
         self.follower.along = along
@@ -501,9 +505,7 @@ def _admittance_function(stiffness: Array, velocity_limit: Array) -> ca.Function
     limit = ca.DM(velocity_limit)
     velocity_next = ca.fmin(ca.fmax(phi[2] * y0 + phi[3] * velocity, -limit), limit)
     delta = ca.fmin(ca.fmax(y1 - y0, -limit * dt), limit * dt)
-    T_next = ca.vertcat(
-        ca.horzcat(R @ _exp_rotation(delta[3:]), p + R @ delta[:3]), ca.DM([[0, 0, 0, 1]])
-    )
+    T_next = ca.vertcat(ca.horzcat(R @ _exp_rotation(delta[3:]), p + R @ delta[:3]), ca.DM([[0, 0, 0, 1]]))
     out = ca.vertcat(ca.reshape(T_next.T, 16, 1), velocity_next)
     return ca.Function("admittance_step", [z], [out], ["z"], ["out"])
 
@@ -515,9 +517,7 @@ def _exp_rotation(w: ca.SX) -> ca.SX:
     small = angle < 1e-6
     a = ca.if_else(small, 1.0 - angle2 / 6.0, ca.sin(angle) / angle)
     b = ca.if_else(small, 0.5 - angle2 / 24.0, (1.0 - ca.cos(angle)) / angle2)
-    W = ca.vertcat(
-        ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0)
-    )
+    W = ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
     return ca.SX.eye(3) + a * W + b * (W @ W)
 
 
@@ -584,9 +584,7 @@ def _desired_wrench_function(
     magnitudes = ca.SX.sym("magnitudes", 2 * n)
     gaps = out[buffers.gaps]
     total = ca.SX.zeros(6, 1)
-    for index, (rows, direction) in enumerate(
-        zip(buffers.jacobian_slices, directions, strict=True)
-    ):
+    for index, (rows, direction) in enumerate(zip(buffers.jacobian_slices, directions, strict=True)):
         if direction is None:
             continue
         J = ca.reshape(out[rows], 6, len(direction))  # columns = normalized rows of J

@@ -181,8 +181,11 @@ def poses_from_keypoints(
     n, k = keypoints.shape[:2]
     if k == 1:
         return KeypointPoses(
-            poses_from_positions(keypoints[:, 0]), np.ones(n, bool), np.zeros((1, 3)),
-            np.zeros(n), "position",
+            poses_from_positions(keypoints[:, 0]),
+            np.ones(n, bool),
+            np.zeros((1, 3)),
+            np.zeros(n),
+            "position",
         )
     if k == 2:
         msg = f"{source}: 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
@@ -205,9 +208,11 @@ def _choose_reference(keypoints: NDArray[np.float64], max_deviation: float, sour
     poses, deviation = _fit(reference, keypoints)
     kept = deviation <= max_deviation
     _check_any_kept(kept, deviation, max_deviation, source)
-    refined = _centred(np.einsum(
-        "nji,nkj->nki", poses[kept, :3, :3], keypoints[kept] - poses[kept, None, :3, 3]
-    ).mean(axis=0))
+    refined = _centred(
+        np.einsum("nji,nkj->nki", poses[kept, :3, :3], keypoints[kept] - poses[kept, None, :3, 3]).mean(
+            axis=0
+        )
+    )
     _, refined_deviation = _fit(refined, keypoints)
     if np.count_nonzero(refined_deviation <= max_deviation) >= np.count_nonzero(kept):
         return refined
@@ -216,8 +221,10 @@ def _choose_reference(keypoints: NDArray[np.float64], max_deviation: float, sour
 
 def _check_any_kept(kept, deviation, max_deviation: float, source: str) -> None:
     if not kept.any():
-        msg = (f"{source}: no frame fits a rigid pose within {max_deviation * 1e3:.1f} mm "
-               f"(smallest deviation {deviation.min() * 1e3:.1f} mm)")
+        msg = (
+            f"{source}: no frame fits a rigid pose within {max_deviation * 1e3:.1f} mm "
+            f"(smallest deviation {deviation.min() * 1e3:.1f} mm)"
+        )
         raise DemoFormatError(msg)
 
 

@@ -227,18 +227,14 @@ class ContactMonitor:
             "force_threshold",
             monitor_defaults["force_threshold"] if force_threshold is None else force_threshold,
         )
-        self.window = positive_int(
-            "window", monitor_defaults["window"] if window is None else window
-        )
+        self.window = positive_int("window", monitor_defaults["window"] if window is None else window)
         if jacobian not in ("twist", "euler"):
             msg = f"jacobian: expected 'twist' or 'euler', got {jacobian!r}"
             raise ValueError(msg)
         self.jacobian = jacobian
         self.hysteresis = non_negative("hysteresis", hysteresis)
         self.switch_samples = positive_int("switch_samples", switch_samples)
-        self.pose_tolerance = (
-            None if pose_tolerance is None else positive("pose_tolerance", pose_tolerance)
-        )
+        self.pose_tolerance = None if pose_tolerance is None else positive("pose_tolerance", pose_tolerance)
         self.ambiguity_angle = non_negative("ambiguity_angle", ambiguity_angle)
         self.hold_time = non_negative("hold_time", hold_time)
         self.max_force = positive("max_force", max_force)
@@ -263,9 +259,7 @@ class ContactMonitor:
         buffer.set_res(0, memoryview(self._output))
         self._buffer = buffer  # keeps the buffer alive
         self._chunk = None
-        self._jacobian_views = [
-            self._output[s].reshape(-1, 6) for s in self._layout.jacobian_slices
-        ]
+        self._jacobian_views = [self._output[s].reshape(-1, 6) for s in self._layout.jacobian_slices]
         self._nan_residuals = dict.fromkeys(self.mode_names, math.nan)
         self.reset()
 
@@ -377,14 +371,14 @@ class ContactMonitor:
 
     def _advance_clock(self, t: float | None) -> tuple[float, str]:
         if t is None:
-            self._clock = (0.0 if self._clock == -math.inf else self._clock + self.sample_period)
+            self._clock = 0.0 if self._clock == -math.inf else self._clock + self.sample_period
             return self._clock, ""
         try:
             t = float(t)
         except (TypeError, ValueError):
             t = math.nan
         if not math.isfinite(t) or t <= self._last_t:
-            self._clock = (0.0 if self._clock == -math.inf else self._clock + self.sample_period)
+            self._clock = 0.0 if self._clock == -math.inf else self._clock + self.sample_period
             return self._clock, f"stale or non-finite timestamp t={t!r} (last {self._last_t!r})"
         self._last_t = self._clock = t
         return t, ""
@@ -459,9 +453,7 @@ class ContactMonitor:
         first_gap, tolerance = self._layout.first_gap, self.pose_tolerance
         return [i for i in self._constrained if values[first_gap + i] <= tolerance]
 
-    def _simplest(
-        self, values: list[float], candidates: list[int], best: int, margin: float
-    ) -> int:
+    def _simplest(self, values: list[float], candidates: list[int], best: int, margin: float) -> int:
         """Occam: of the candidates within ``margin`` of the best residual, the one that
         removes the fewest degrees of freedom (a larger force subspace always fits better)."""
         limit = values[best] + margin
@@ -563,9 +555,7 @@ def _two_best(values: list[float], candidates: list[int]) -> tuple[int, int]:
 # --- the fused CasADi function ---------------------------------------------------------------
 
 
-def _fused_function(
-    model: TaskModel, kind: JacobianKind
-) -> tuple[ca.Function, ca.Function, _Layout]:
+def _fused_function(model: TaskModel, kind: JacobianKind) -> tuple[ca.Function, ca.Function, _Layout]:
     """One Function ``x (22,) -> out``: residuals, pose gaps, force norm, rigidity, checksum,
     pair sin^2, normalized Jacobian rows, for every mode of ``model``; and the same restricted
     to the residuals (for :meth:`ContactMonitor.residuals_batch`)."""
@@ -589,10 +579,7 @@ def _fused_function(
         dims.append(_force_dimension(model, cls))
         jacobian_rows.extend(_pad(r, columns) for r in rows)
     pairs = tuple(
-        (a, b)
-        for a in range(len(bases))
-        for b in range(a + 1, len(bases))
-        if bases[a] and bases[b]
+        (a, b) for a in range(len(bases)) for b in range(a + 1, len(bases)) if bases[a] and bases[b]
     )
     pair_sin2 = [_largest_sin2(bases[a], bases[b], dims[a], dims[b]) for a, b in pairs]
     rigidity = ca.sumsqr(R.T @ R - ca.SX.eye(3)) + ca.sumsqr(T[3, :] - ca.horzcat(0, 0, 0, 1))

@@ -127,14 +127,22 @@ def learn_task(
         frames, groups = _pooled_mode(results, index)
         if types is None:
             fit, score = select_constraint(
-                frames, pose_kind=pose_kind, keypoints=poses[0].reference,
-                known=known.get(index), groups=groups, random_state=random_state,
+                frames,
+                pose_kind=pose_kind,
+                keypoints=poses[0].reference,
+                known=known.get(index),
+                groups=groups,
+                random_state=random_state,
                 tolerance=max_deviation,  # the error the tracking itself is trusted to
             )
         else:
             fit = fit_constraint(
-                types[index], frames, keypoints=poses[0].reference, known=known.get(index),
-                groups=groups, random_state=random_state,
+                types[index],
+                frames,
+                keypoints=poses[0].reference,
+                known=known.get(index),
+                groups=groups,
+                random_state=random_state,
             )
             score = {}
         fits.append(fit)
@@ -164,8 +172,7 @@ def _poses_in_one_object_frame(demos: Sequence[Demonstration], max_deviation: fl
     are then moved to the first demo's object frame by the rigid map between the two reference
     keypoint sets (the keypoints correspond), so pooled modes share one object frame.
     """
-    results = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, source=d.source)
-               for d in demos]
+    results = [poses_from_keypoints(d.keypoints, max_deviation=max_deviation, source=d.source) for d in demos]
     _common_pose_kind(demos, results)
     first = results[0]
     if first.pose_kind == "position":
@@ -202,8 +209,15 @@ def _segment_all(
         else:
             from .segmentation import segment  # scikit-learn: paid only when the GMM runs
 
-            seg = segment(t, kp.poses, n_modes=count, pose_kind=kp.pose_kind,
-                          keypoints=kp.reference, random_state=random_state, tolerance=tolerance)
+            seg = segment(
+                t,
+                kp.poses,
+                n_modes=count,
+                pose_kind=kp.pose_kind,
+                keypoints=kp.reference,
+                random_state=random_state,
+                tolerance=tolerance,
+            )
         return DemoResult(demo, kp, seg)
 
     results = [run(d, kp, n_modes) for d, kp in zip(demos, poses, strict=True)]
@@ -215,8 +229,9 @@ def _segment_all(
             raise FitError(msg)
         # Modes are matched by order, so all demos need the same count: take the most common.
         common = Counter(counts).most_common(1)[0][0]
-        results = [r if c == common else run(r.demo, r.poses, common)
-                   for r, c in zip(results, counts, strict=True)]
+        results = [
+            r if c == common else run(r.demo, r.poses, common) for r, c in zip(results, counts, strict=True)
+        ]
     return results
 
 
@@ -245,8 +260,10 @@ def _check_known(known: dict[int, Mapping[str, ArrayLike]], count: int, types: l
             names = {p.name for p in cls.params}
             for name in params:
                 if name not in names:
-                    msg = (f"--known {index}.{name}: a '{cls.type}' constraint has no parameter "
-                           f"'{name}' (has {', '.join(sorted(names)) or 'none'})")
+                    msg = (
+                        f"--known {index}.{name}: a '{cls.type}' constraint has no parameter "
+                        f"'{name}' (has {', '.join(sorted(names)) or 'none'})"
+                    )
                     raise FitError(msg)
 
 

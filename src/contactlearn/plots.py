@@ -40,8 +40,13 @@ def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
     for demo in result.demos:
         path = out / f"segmentation_{Path(demo.demo.source).stem}.png"
         labels = demo.demo.labels
-        plot_segmentation(path, demo.t, demo.poses.poses, demo.segmentation,
-                          reference_labels=None if labels is None else labels[demo.poses.kept])
+        plot_segmentation(
+            path,
+            demo.t,
+            demo.poses.poses,
+            demo.segmentation,
+            reference_labels=None if labels is None else labels[demo.poses.kept],
+        )
         written.append(path)
     for index, (mode, fit) in enumerate(zip(result.model.modes, result.fits, strict=True)):
         frames = np.concatenate([d.poses.poses[d.segmentation.labels == index] for d in result.demos])
@@ -141,8 +146,9 @@ def plot_segmentation(
     for axis, name in enumerate("xyz"):
         axes[0].plot(t, positions[:, axis], color="0.75", lw=0.8, zorder=1)
         axes[0].scatter(t, positions[:, axis], c=colour(labels % 10), s=5, zorder=2)
-        axes[0].annotate(name, (t[-1], positions[-1, axis]), xytext=(4, 0),
-                         textcoords="offset points", va="center")
+        axes[0].annotate(
+            name, (t[-1], positions[-1, axis]), xytext=(4, 0), textcoords="offset points", va="center"
+        )
     axes[0].set_ylabel("object position [m]")
     axes[0].set_title(f"segmentation: {segmentation.n_modes} modes (colour: mode)")
     for mode in range(segmentation.weights.shape[1]):
@@ -169,6 +175,7 @@ def plot_segmentation(
 
 
 # --- replay (contactlearn replay --plot) -----------------------------------------------------
+
 
 def plot_replay(replay: Replay, path: str | Path, *, title: str | None = None) -> None:
     """Draw a replay like the paper's Fig. 6 and save it as an image (PNG by suffix).
@@ -386,8 +393,14 @@ def _mark_perturbations(ax, perturbations, *, label: bool) -> None:
     for p in perturbations:
         ax.axvspan(p.start, p.end, facecolor="none", edgecolor="0.2", hatch="//", lw=0.6)
         if label:
-            ax.annotate(p.kind, (p.start, 0.0), xycoords=("data", "axes fraction"),
-                        xytext=(2, 3), textcoords="offset points", fontsize=8)
+            ax.annotate(
+                p.kind,
+                (p.start, 0.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(2, 3),
+                textcoords="offset points",
+                fontsize=8,
+            )
 
 
 def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: str) -> Path:
@@ -408,22 +421,20 @@ def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: s
     plt = _pyplot()
     colours = plt.get_cmap("tab10")
     t = log.t
-    fig, (ax_f, ax_r, ax_m) = plt.subplots(
-        3, 1, sharex=True, figsize=(10, 7.5), height_ratios=[3, 3, 1.4]
-    )
+    fig, (ax_f, ax_r, ax_m) = plt.subplots(3, 1, sharex=True, figsize=(10, 7.5), height_ratios=[3, 3, 1.4])
     force = log.wrench[:, :3]
     for axis, name in enumerate("xyz"):
         ax_f.plot(t, force[:, axis], lw=0.6, label=f"$F_{name}$")
     ax_f.plot(t, np.linalg.norm(force, axis=1), color="k", lw=0.9, label="|F|")
-    ax_f.axhline(model.monitor["force_threshold"], color="k", ls="--", lw=0.7,
-                 label="free-space threshold")
+    ax_f.axhline(model.monitor["force_threshold"], color="k", ls="--", lw=0.7, label="free-space threshold")
     ax_f.set_ylabel("force at object [N]\n(base axes)")
     ax_f.legend(loc="upper left", ncol=5, fontsize=8)
     mode_names = model.mode_names
     for index, mode in enumerate(model.modes):
         if mode.constraint_type != "free":
-            ax_r.plot(t, log.residuals[:, index], color=colours(index % 10), lw=0.8,
-                      label=f"residual {mode.name}")
+            ax_r.plot(
+                t, log.residuals[:, index], color=colours(index % 10), lw=0.8, label=f"residual {mode.name}"
+            )
     ax_r.set_ylabel("residual $\\|F - J^+ J F\\|$ [N]")
     ax_r.legend(loc="upper left", fontsize=8)
     ax_m.step(t, log.true_mode, where="post", color="k", lw=1.6, label="true")
@@ -440,8 +451,9 @@ def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: s
     return _save(fig, path)
 
 
-def plot_geometry_vs_truth(path: str | os.PathLike[str], frames: list[Any], model: Any,
-                           truth: list[dict[str, Any]], *, title: str) -> Path:
+def plot_geometry_vs_truth(
+    path: str | os.PathLike[str], frames: list[Any], model: Any, truth: list[dict[str, Any]], *, title: str
+) -> Path:
     """The demonstrated frames of each mode with the fitted geometry against the true one, 3-D.
 
     Parameters
@@ -464,11 +476,23 @@ def plot_geometry_vs_truth(path: str | os.PathLike[str], frames: list[Any], mode
         p = np.asarray(poses)[:, :3, 3]
         ax.scatter(*p.T, s=3, color=colours(index % 10), alpha=0.6, label=f"demo: {mode.name}")
         centre = p.mean(axis=0)
-        _draw_constraint(ax, {"type": mode.constraint_type, **mode.params}, centre,
-                         colour=colours(index % 10), style="-", label=f"fitted {mode.name}")
+        _draw_constraint(
+            ax,
+            {"type": mode.constraint_type, **mode.params},
+            centre,
+            colour=colours(index % 10),
+            style="-",
+            label=f"fitted {mode.name}",
+        )
         if index < len(truth):
-            _draw_constraint(ax, truth[index], centre, colour="k", style=":",
-                             label=f"true, mode {index}" if truth[index]["type"] != "free" else None)
+            _draw_constraint(
+                ax,
+                truth[index],
+                centre,
+                colour="k",
+                style=":",
+                label=f"true, mode {index}" if truth[index]["type"] != "free" else None,
+            )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")

@@ -121,8 +121,9 @@ def _metrics_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
 
 def _perturbation_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
     names = list(metrics)
-    head = "".join(f"<th>{_e(name)}: recovery [s]</th><th>moved [cm]</th><th>off path [cm]</th>"
-                   for name in names)
+    head = "".join(
+        f"<th>{_e(name)}: recovery [s]</th><th>moved [cm]</th><th>off path [cm]</th>" for name in names
+    )
     rows = []
     count = max((len(m.get("perturbations", [])) for m in metrics.values()), default=0)
     for i in range(count):
@@ -176,37 +177,55 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
     out.mkdir(parents=True, exist_ok=True)
     model, demo_fit = run.model, run.fit.demos[0]
     kept = demo_fit.poses.kept
-    figures = [("Segmentation of the demonstration (reference strip: true modes)",
-                plots.plot_segmentation(out / "segmentation.png", demo_fit.t, demo_fit.poses.poses,
-                                        demo_fit.segmentation,
-                                        reference_labels=run.demonstration.labels[kept]).name)]
+    figures = [
+        (
+            "Segmentation of the demonstration (reference strip: true modes)",
+            plots.plot_segmentation(
+                out / "segmentation.png",
+                demo_fit.t,
+                demo_fit.poses.poses,
+                demo_fit.segmentation,
+                reference_labels=run.demonstration.labels[kept],
+            ).name,
+        )
+    ]
     frames = [demo_fit.poses.poses[demo_fit.segmentation.labels == i] for i in range(len(model.modes))]
     truth = [{"type": c["type"], **c["params"]} for c in run.truth]
-    figures.append(("Fitted geometry (solid) against the true one (dotted)",
-                    plots.plot_geometry_vs_truth(out / "geometry.png", frames, model, truth,
-                                                 title=f"{run.task}: fitted vs true").name))
+    figures.append(
+        (
+            "Fitted geometry (solid) against the true one (dotted)",
+            plots.plot_geometry_vs_truth(
+                out / "geometry.png", frames, model, truth, title=f"{run.task}: fitted vs true"
+            ).name,
+        )
+    )
     if run.recording.image is not None:
-        figures.append(("What the simulated RGB-D camera saw, and the keypoints lifted to 3-D",
-                        plots.plot_lift(out / "lift.png", run.recording.image, _lifted(run),
-                                        run.recording.view).name))
+        figures.append(
+            (
+                "What the simulated RGB-D camera saw, and the keypoints lifted to 3-D",
+                plots.plot_lift(out / "lift.png", run.recording.image, _lifted(run), run.recording.view).name,
+            )
+        )
     for name, log in run.logs.items():
         title = f"{run.task}, {VARIANT_TITLES[name]}: true modes shaded, perturbations hatched"
-        figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log, model,
-                                                  title=title).name))
+        figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log, model, title=title).name))
     summary = {
         "task": run.task,
         "seed": run.seed,
         "scene": _scene_text(run.params),
         "demonstration": f"{run.demonstration.n_frames} frames, "
-                         f"{run.demonstration.t[-1]:.1f} s, {run.recording.n_dropped} dropped",
+        f"{run.demonstration.t[-1]:.1f} s, {run.recording.n_dropped} dropped",
         "model": ", ".join(f"{m.name} ({m.constraint_type})" for m in model.modes),
         "frames dropped by the rigid-fit gate": int(np.count_nonzero(~kept)),
     }
     return write_report(
-        out / "report.html", title=f"contactlearn demo: {run.task}, seed {run.seed}",
+        out / "report.html",
+        title=f"contactlearn demo: {run.task}, seed {run.seed}",
         summary=summary,
         metrics={VARIANT_TITLES[k]: v for k, v in run.metrics.items() if k in VARIANT_TITLES},
-        geometry=run.metrics["geometry"], figures=figures, files=files,
+        geometry=run.metrics["geometry"],
+        figures=figures,
+        files=files,
     )
 
 

@@ -90,8 +90,9 @@ def cable_demo(
 def _direction(azimuth, elevation) -> Array:
     """Unit vectors (..., 3) of azimuth and elevation angles [rad]."""
     azimuth, elevation = np.asarray(azimuth), np.asarray(elevation)
-    return np.stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                     np.sin(elevation)], axis=-1)
+    return np.stack(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)], axis=-1
+    )
 
 
 def rake_demo(
@@ -128,8 +129,12 @@ def rake_demo(
         R = plane_frame @ Rotation.from_euler("ZX", np.column_stack([yaw, tilt])).as_matrix()
         return pose_from_rotation_translation(R, base_point + u[:, None] * e1 + v[:, None] * e2)
 
-    contact = on_plane(0.4 * np.sin(2 * np.pi * s), 0.5 + 0.25 * np.sin(3 * np.pi * s),
-                       0.08 * np.sin(2 * np.pi * s), 0.15 * s)
+    contact = on_plane(
+        0.4 * np.sin(2 * np.pi * s),
+        0.5 + 0.25 * np.sin(3 * np.pi * s),
+        0.08 * np.sin(2 * np.pi * s),
+        0.15 * s,
+    )
     edge = [np.array([-0.04, 0.0, 0.0]), np.array([0.04, 0.0, 0.0])]
     truth = [{}, {"normal": n, "offset": np.asarray(offset), "p0": edge[0], "p1": edge[1]}]
     types = ["free", "line_on_plane"]
@@ -213,9 +218,7 @@ def _mode(name: str, kind: str, params: dict, poses: np.ndarray) -> Mode:
 def _sphere_arc(center: np.ndarray, radius: float, start: np.ndarray, end: np.ndarray, n: int):
     """Positions (n, 3) on a sphere, along the great circle between two directions."""
     key = Rotation.align_vectors([end], [start])[0]
-    steps = Slerp([0.0, 1.0], Rotation.concatenate([Rotation.identity(), key]))(
-        np.linspace(0.0, 1.0, n)
-    )
+    steps = Slerp([0.0, 1.0], Rotation.concatenate([Rotation.identity(), key]))(np.linspace(0.0, 1.0, n))
     return center + radius * steps.apply(start)
 
 
@@ -307,9 +310,7 @@ def rake_model() -> TaskModel:
     return TaskModel(modes, pose_kind="pose", monitor={"force_threshold": 1.4, "window": 6})
 
 
-def rake_stream(
-    *, seed: int = 0, press: float = 3.0, noise: float = 0.1, friction: float = 0.0
-) -> Stream:
+def rake_stream(*, seed: int = 0, press: float = 3.0, noise: float = 0.1, friction: float = 0.0) -> Stream:
     """500 Hz samples of the rake: contact forces applied at the head edge's two end points.
 
     On the table each end point is pushed up by ``press`` [N] (and dragged by ``friction``

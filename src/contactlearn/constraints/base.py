@@ -167,14 +167,10 @@ class Constraint(ABC):
         return _jacobian_function(cls, kind)
 
     @classmethod
-    def jacobian(
-        cls, params: Params, pose: ArrayLike, kind: Literal["twist", "euler"] = "twist"
-    ) -> Array:
+    def jacobian(cls, params: Params, pose: ArrayLike, kind: Literal["twist", "euler"] = "twist") -> Array:
         """Jacobian (n_rows, 6) at one pose (4, 4) object in base; see :meth:`jacobian_function`."""
         columns = pose_columns(np.asarray(pose)[None])[:, 0]
-        return np.asarray(cls.jacobian_function(kind)(cls.flatten(params), columns)).reshape(
-            cls.n_rows, 6
-        )
+        return np.asarray(cls.jacobian_function(kind)(cls.flatten(params), columns)).reshape(cls.n_rows, 6)
 
 
 def pose_columns(poses: ArrayLike) -> Array:
@@ -190,9 +186,7 @@ def split_pose_symbol(pose: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 
 def skew_symbol(w: ca.SX) -> ca.SX:
-    return ca.vertcat(
-        ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0)
-    )
+    return ca.vertcat(ca.horzcat(0, -w[2], w[1]), ca.horzcat(w[2], 0, -w[0]), ca.horzcat(-w[1], w[0], 0))
 
 
 def euler_xyz_symbol(angles: ca.SX) -> ca.SX:
@@ -302,9 +296,7 @@ def on_object(cls: type[Constraint], params: Params, keypoints: Array | None) ->
 
 def axis_gauge(p0: ca.SX, p1: ca.SX) -> ca.SX:
     """Rows = 0 when p0, p1 are AXIS_POINT_SPACING apart, midpoint nearest the origin."""
-    return ca.vertcat(
-        ca.sumsqr(p1 - p0) - AXIS_POINT_SPACING**2, ca.sumsqr(p1) - ca.sumsqr(p0)
-    )
+    return ca.vertcat(ca.sumsqr(p1 - p0) - AXIS_POINT_SPACING**2, ca.sumsqr(p1) - ca.sumsqr(p0))
 
 
 def axis_points(point: Array, direction: Array) -> tuple[Array, Array]:
