@@ -12,7 +12,18 @@ from ..errors import ContactLearnError
 
 
 def say(text: str) -> None:
+    """Progress and information, for people: stderr."""
     print(text, file=sys.stderr)
+
+
+def warn(text: str) -> None:
+    """One line ``warning: ...`` on stderr."""
+    print(f"warning: {text}", file=sys.stderr)
+
+
+def result(text: str) -> None:
+    """What the command computed (a summary a script may read): stdout."""
+    print(text)
 
 
 def positive_number(text: str) -> float:

@@ -15,6 +15,7 @@ from ._common import (
     positive_count,
     positive_number,
     say,
+    warn,
 )
 
 
@@ -72,7 +73,7 @@ def _run_fit(args: argparse.Namespace) -> None:
         for warning in _close_call_warnings(mode.name, fit.type, scores):
             say(warning)
         if not fit.determined:
-            say(f"warning: mode {mode.name}: geometry not determined by the data: {fit.advice}")
+            warn(f"mode {mode.name}: geometry not determined by the data: {fit.advice}")
     if args.plot:
         from ..plots import plot_task_fit
 
