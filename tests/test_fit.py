@@ -168,10 +168,61 @@ def test_seeded_bootstrap_is_reproducible():
     np.testing.assert_array_equal(a, b)
 
 
-def test_frames_that_do_not_move_are_a_fit_error():
+@pytest.mark.parametrize("kind", ["radius", "point"])
+def test_frames_that_do_not_move_are_a_fit_error(kind):
+    """Issue 9, item 7: with casadi 3.8.2 IPOPT reported 50 identical frames 'converged' on a
+    sphere of radius 9e-17 m; the fit checks the frames' spread itself."""
     resting = poses_from_positions(np.tile([0.1, 0.2, 0.3], (50, 1)))
-    with pytest.raises(FitError, match="singular on these 50 frames"):
-        fit_constraint("radius", resting)
+    with pytest.raises(FitError, match="singular on these 50 frames: they do not move beyond their noise"):
+        fit_constraint(kind, resting)
+
+
+@pytest.mark.parametrize("kind", ["radius", "line_on_plane", "hinge"])
+def test_frames_that_only_jitter_are_a_fit_error(kind):
+    """1 mm of white noise about one pose: the spread is the noise's, no geometry is in it."""
+    rng = np.random.default_rng(3)
+    rotations = Rotation.from_rotvec(rng.normal(scale=1e-3, size=(80, 3))).as_matrix()
+    jitter = pose_from_rotation_translation(rotations, [0.1, 0.2, 0.3] + rng.normal(scale=1e-3, size=(80, 3)))
+    with pytest.raises(FitError, match="do not move beyond their noise"):
+        fit_constraint(kind, jitter, keypoints=np.eye(3) * 0.05)
+
+
+def test_frames_that_leave_parameters_free_are_a_fit_error():
+    """A pure translation does not turn the object: no point of it stays fixed, and the rank
+    of the fit's Jacobian (3 of 6) says so whatever the solver reports."""
+    moving = poses_from_positions(wander_positions())
+    with pytest.raises(FitError, match="singular on these .* frames: they fix 3 of its 6 parameter"):
+        fit_constraint("point", moving)
+
+
+@pytest.mark.parametrize(("seed", "frames"), [(1, 60), (4, 150)])
+def test_a_line_fitted_to_a_hinge_never_diverges(seed, frames):
+    """Issue 9, item 6: these hinge stages sent IPOPT's polish of a line_on_plane to an rms of
+    2.6e12 m and 2.4e9 m (Restoration_Failed, Maximum_Iterations_Exceeded) and the result was
+    handed on; a step that does not lower the objective is now never taken."""
+    demo = rake_demo(seed=seed, frames_per_mode=frames)
+    recovered = poses_from_keypoints(demo.demo.keypoints)
+    hinge = recovered.poses[demo.demo.labels[recovered.kept] == 2]
+    fit = fit_constraint("line_on_plane", hinge, keypoints=recovered.reference)
+    assert fit.rms < 0.003 and fit.max < 0.01
+
+
+def test_a_failed_polish_keeps_the_last_good_iterate(monkeypatch):
+    """An IPOPT subproblem that fails and proposes a wild step: the Gauss-Newton iterate is kept,
+    the fit says it did not converge and why."""
+    import contactlearn.constraints.fit as fit_module
+
+    class Diverging:
+        def __call__(self, *, x0, **_):
+            return {"x": np.full(len(x0), 1e6)}
+
+        def stats(self):
+            return {"success": False, "return_status": "Maximum_Iterations_Exceeded", "iter_count": 200}
+
+    monkeypatch.setattr(fit_module, "_solver", lambda model: Diverging())
+    fit = fit_constraint("radius", sphere_poses())
+    assert np.linalg.norm(fit.params["center"] - CENTER) < 0.005 and fit.rms < 0.0015
+    assert not fit.converged and fit.solver == "Maximum_Iterations_Exceeded; kept the last good iterate"
 
 
 def test_known_hinge_point_keeps_the_fit_exact():

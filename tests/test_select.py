@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from test_fit import CENTER, pivot_poses, rake_modes, sphere_poses, wander_poses, wander_positions
 
+from contactlearn.constraints.motion import white_noise
 from contactlearn.constraints.select import (
     HOLD_SCORE,
     RESOLVE_RATIO,
     close_calls,
     select_constraint,
-    white_noise,
 )
 from contactlearn.errors import FitError
 from contactlearn.geometry import poses_from_positions

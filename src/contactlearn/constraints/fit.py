@@ -37,6 +37,7 @@ from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
 from .base import Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns
+from .motion import moves_beyond_noise, spread_and_noise
 
 MIN_FRAMES = 10
 #: Weight of the slack s (in robust residual scales) against the mean squared whitened residual.
@@ -205,11 +206,9 @@ def fit_constraint(
         return _free_fit(kind, len(poses))
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
     model = _model(cls, tuple(sorted(known_values)))
+    _check_motion(kind, poses, kp, groups)
     theta, inliers, stats = _trimmed_fit(model, poses, kp, known_values, polish)
-    if not np.all(np.isfinite(theta)) or not _regular(model, theta, pose_columns(poses)):
-        msg = (f"constraint '{kind}': the fit is singular on these {len(poses)} frames "
-               "(do they move at all?)")  # fmt: skip
-        raise FitError(msg)
+    _check_regular(kind, model, theta, pose_columns(poses[inliers]))
     params = cls.canonical(cls.unflatten(theta))
     theta = cls.flatten(params)
     norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
@@ -354,10 +353,33 @@ def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
     return np.linalg.norm(np.asarray(rows), axis=0)
 
 
-def _regular(model: _Model, theta: Array, columns: Array) -> bool:
-    """Whether h and its parameter Jacobian are finite on every frame (not at a singular point)."""
-    h, J = _linearize(model, theta, columns)
-    return bool(np.all(np.isfinite(h)) and np.all(np.isfinite(J)))
+def _check_motion(kind: str, poses: Array, keypoints: Array | None, groups: Array) -> None:
+    """FitError unless the frames move by more than their own white noise (resting or repeated
+    frames determine no geometry, whatever status a solver reports on them)."""
+    spread, noise = spread_and_noise(poses, keypoints, groups)
+    if not moves_beyond_noise(spread, noise, len(poses)):
+        msg = (f"constraint '{kind}': the fit is singular on these {len(poses)} frames: they do not move "
+               f"beyond their noise (spread {spread * 1e3:.3g} mm, noise {noise * 1e3:.3g} mm)")  # fmt: skip
+        raise FitError(msg)
+
+
+def _check_regular(kind: str, model: _Model, theta: Array, columns: Array) -> None:
+    """FitError unless h and its Jacobian are finite on the fitted frames and the Jacobian,
+    within the unit-norm and gauge rows, has full rank: every fitted direction of the
+    parameters changes some residual (else the frames do not pin the geometry down at all)."""
+    h, J = _linearize(model, theta, columns) if np.all(np.isfinite(theta)) else (None, None)
+    if h is None or not (np.all(np.isfinite(h)) and np.all(np.isfinite(J))):
+        rank, needed = 0, 1
+    else:
+        Z = _constraint_basis(model, theta)
+        stacked = (J @ Z).reshape(-1, Z.shape[1])
+        norms = np.linalg.norm(stacked, axis=0)
+        rank = int(np.linalg.matrix_rank(stacked / np.where(norms > 0, norms, 1.0)))
+        needed = Z.shape[1]
+    if rank < needed:
+        msg = (f"constraint '{kind}': the fit is singular on these {columns.shape[1]} frames: they "
+               f"fix {rank} of its {needed} parameter directions (do they move at all?)")  # fmt: skip
+        raise FitError(msg)
 
 
 def _constraint_basis(model: _Model, theta: Array) -> Array:
@@ -570,7 +592,13 @@ def _solver(model: _Model) -> ca.Function:
 def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: float,
             previous: dict) -> tuple[Array, dict]:  # fmt: skip
     """SQP: IPOPT on the subproblem at theta_k, until the step vanishes and no frame outside
-    the active set exceeds the slack."""
+    the active set exceeds the slack.
+
+    A step is taken only when it lowers the problem's objective (:func:`_objective`) and keeps
+    the equality rows; otherwise the SQP stops at the last good iterate. A subproblem IPOPT
+    could not solve (iteration limit, divergence) then leaves the fit marked not converged,
+    its status saying which iterate was kept: a diverged step is never handed on.
+    """
     cls, free = model.cls, model.free_index
     solver = _solver(model)
     normal = _normal_map(cls, columns.shape[1], exact=True)
@@ -579,7 +607,8 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
     ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
     lbx = np.r_[np.full(len(free), -np.inf), 0.0]
     chosen = np.zeros(0, dtype=np.int64)
-    iterations, stats = previous["iter_count"], {}
+    iterations, stats = previous["iter_count"], dict(previous)
+    current = _objective(model, theta, columns, weights, scale)
     for _ in range(MAX_SQP_STEPS):
         c, b, A = normal(theta, columns, weights[None, :])
         worst = _row_max(cls, theta, columns) * (weights > 0)
@@ -593,16 +622,46 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
                             act.ravel(order="F"), mask, [scale]])  # fmt: skip
         x0 = np.r_[np.zeros(len(free)), worst.max() / scale]
         sol = solver(x0=x0, p=p, lbx=lbx, lbg=lbg, ubg=ubg)
-        stats = solver.stats()
-        iterations += stats["iter_count"]
+        step_stats = solver.stats()
+        iterations += step_stats["iter_count"]
         x = np.asarray(sol["x"]).ravel()
-        theta = theta.copy()
-        theta[free] += x[:-1]
+        trial = theta.copy()
+        trial[free] += x[:-1]
+        value = _objective(model, trial, columns, weights, scale)
+        if not _better(value, current):  # NaN, divergence or no descent
+            if step_stats["success"]:  # the quadratic model no longer predicts the objective
+                status = f"{stats['return_status']}; next step did not lower the objective"
+            else:
+                status = f"{step_stats['return_status']}; kept the last good iterate"
+            stats = dict(stats, success=stats["success"] and step_stats["success"], return_status=status)
+            break
+        theta, current, stats = trial, value, step_stats
         worst = _row_max(cls, theta, columns) * (weights > 0)
         small = np.max(np.abs(x[:-1]), initial=0.0) <= STEP_TOLERANCE
         if small and worst.max() <= x[-1] * scale * (1 + 1e-6) + 1e-12:
             break
     return theta, dict(stats, iter_count=iterations)
+
+
+def _objective(model: _Model, theta: Array, columns: Array, weights: Array, scale: float
+               ) -> tuple[float, float]:  # fmt: skip
+    """The IPOPT problem's objective at ``theta`` with the slack at its least (the worst row of
+    a weighted frame; see the module docstring), and the largest violation of its equality rows."""
+    eq, _, beta, _, _ = (np.asarray(x) for x in model.aux(theta))
+    violation = float(np.max(np.abs(eq), initial=0.0))
+    rows = np.asarray(_residual_map(model.cls, columns.shape[1])(theta, columns))
+    used = weights > 0
+    mean_sq = float(np.sum(weights * np.sum(rows**2, axis=0)) / weights.sum())
+    slack = float(np.abs(rows[:, used]).max(initial=0.0))
+    value = mean_sq / scale**2 + beta.item() / scale**2 + SLACK_WEIGHT * slack / scale
+    return (value, violation) if np.isfinite(value) else (float("inf"), violation)
+
+
+def _better(trial: tuple[float, float], current: tuple[float, float]) -> bool:
+    """Whether an SQP iterate improves on the current one: a lower objective (to rounding), the
+    equality rows kept (within 1e-6, or no worse than now)."""
+    (value, violation), (best, best_violation) = trial, current
+    return value <= best * (1 + 1e-9) + 1e-15 and violation <= max(best_violation, 1e-6)
 
 
 def _active_set(chosen: Array, worst: Array) -> Array:

@@ -40,6 +40,7 @@ from ..geometry import check_poses
 from . import get_constraint
 from .base import Array, chi_quantile, on_object
 from .fit import ConstraintFit, _check_groups, fit_constraint, held_out_residuals
+from .motion import point_tracks, white_noise
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
 HOLD_SCORE = 4.0
@@ -101,7 +102,7 @@ def select_constraint(
     demo_of = _check_groups(groups, len(poses), "selection")
     held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
             for name in names if get_constraint(name).n_rows}  # fmt: skip
-    track_noise = white_noise(_tracks(poses, kp), demo_of)
+    track_noise = white_noise(point_tracks(poses, kp), demo_of)
     noise = min([track_noise] + [n for _, n in held.values()])
     sigma = max(noise, tolerance / HOLD_SCORE)
     scores = {name: held[name][0] / sigma if name in held else HOLD_SCORE for name in names}
@@ -160,33 +161,6 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
     quantile = np.quantile(held_out, SCORE_QUANTILE)
     scale = quantile / chi_quantile(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
     return float(scale), white_noise(cls.residuals(screen.params, poses), groups)
-
-
-def _tracks(poses: Array, keypoints: Array | None) -> Array:
-    """(N, K, 3) [m] base-frame tracks of the keypoints (or of the origin) implied by the poses."""
-    points = np.zeros((1, 3)) if keypoints is None else keypoints
-    return np.einsum("nij,kj->nki", poses[:, :3, :3], points) + poses[:, None, :3, 3]
-
-
-def white_noise(series: ArrayLike, groups: ArrayLike | None = None) -> float:
-    """White-noise scale [m] of a smooth series plus noise, from its second differences.
-
-    Parameters
-    ----------
-    series : (N, ...) samples in time order [m], e.g. residual rows or tracked points
-    groups : (N,) int, the demonstration each sample comes from (differences stay within one)
-
-    Returns
-    -------
-    ``1.4826 MAD / sqrt(6)`` per component, rms over components (at least 1e-7).
-    """
-    x = np.asarray(series, dtype=np.float64)
-    x = x.reshape(len(x), -1)
-    groups = np.zeros(len(x), dtype=int) if groups is None else np.asarray(groups)
-    parts = [x[groups == g] for g in np.unique(groups)]
-    second = np.concatenate([p[2:] - 2.0 * p[1:-1] + p[:-2] for p in parts if len(p) > 2])
-    mad = np.median(np.abs(second - np.median(second, axis=0)), axis=0)
-    return max(float(np.sqrt(np.mean((1.4826 * mad) ** 2 / 6.0))), 1e-7)
 
 
 def _check_candidate(name: str, pose_kind: str) -> None:
