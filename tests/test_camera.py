@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from contactlearn.camera import PinholeCamera, camera_looking_at, depth_at
 from contactlearn.cli import main
 from contactlearn.demonstration import ImageKeypoints, load_demo
-from contactlearn.errors import CameraFormatError, DemoFormatError
+from contactlearn.errors import CameraFormatError, ContactLearnError, DemoFormatError
 from contactlearn.keypoints import lift_keypoints
 from contactlearn.pipeline import learn_task
 from contactlearn.synthetic import image_keypoints, rake_demo
@@ -144,6 +145,74 @@ def test_camera_file_round_trip(tmp_path):
     assert json.loads((tmp_path / "c.json").read_text())["format"] == "contactlearn.camera"
 
 
+def test_a_version_1_camera_file_still_loads(tmp_path):
+    old = {key: value for key, value in _camera().to_dict().items()} | {"version": 1}
+    (tmp_path / "c.json").write_text(json.dumps(old))
+    loaded = PinholeCamera.load(tmp_path / "c.json")
+    assert loaded.distortion is None and loaded.to_dict() == _camera().to_dict()
+
+
+#: A wide-angle lens (k1 < 0: barrel) with tangential terms, and an 8-coefficient rational one.
+PLUMB_BOB = (-0.28, 0.09, 0.0012, -0.0008, -0.012)
+RATIONAL = (0.35, -0.1, 0.001, 0.002, 0.01, 0.6, -0.05, 0.02)
+
+
+def _brown_conrady(camera: PinholeCamera, points: np.ndarray) -> np.ndarray:
+    """Pixels of points through k1, k2, p1, p2, k3, written out (the reference for OpenCV's)."""
+    k1, k2, p1, p2, k3 = camera.distortion
+    x, y = points[:, 0] / points[:, 2], points[:, 1] / points[:, 2]
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.column_stack([camera.fx * xd + camera.cx, camera.fy * yd + camera.cy])
+
+
+def _points_in_view(seed: int, n: int = 200) -> np.ndarray:
+    """Points over a 640x480 view (about 55 x 43 degrees) at 0.3-2 m."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(0.3, 2.0, n)
+    return np.column_stack([rng.uniform(-0.5, 0.5, n) * z, rng.uniform(-0.38, 0.38, n) * z, z])
+
+
+def test_projection_with_lens_distortion_is_the_brown_conrady_model():
+    pytest.importorskip("cv2")
+    camera, points = _camera(distortion=PLUMB_BOB), _points_in_view(0)
+    pixels, depth = camera.project(points)
+    assert np.allclose(pixels, _brown_conrady(camera, points), atol=1e-9) and np.allclose(depth, points[:, 2])
+    assert np.abs(pixels - _camera().project(points)[0]).max() > 20.0  # the distortion is no small one
+
+
+@pytest.mark.parametrize("coefficients", [PLUMB_BOB, RATIONAL])
+def test_lift_undistorts_what_project_distorted(coefficients):
+    pytest.importorskip("cv2")
+    camera, points = _camera(distortion=coefficients), _points_in_view(1)
+    pixels, depth = camera.project(points)
+    pixels[3] = np.nan
+    lifted = camera.lift(pixels, depth)
+    assert np.all(np.isnan(lifted[3, :2]))
+    rest = np.arange(len(points)) != 3
+    assert np.allclose(lifted[rest], points[rest], atol=1e-9)
+    assert np.allclose(camera.undistort(pixels)[rest], _camera().project(points[rest])[0], atol=1e-7)
+
+
+def test_lifting_views_through_a_distorting_lens_gives_back_the_keypoints():
+    pytest.importorskip("cv2")
+    truth = rake_demo(seed=0, noise=0.0).demo
+    camera = _camera(distortion=PLUMB_BOB)
+    lifted = lift_keypoints(image_keypoints(truth, camera), camera)
+    assert lifted.n_dropped == 0 and np.abs(lifted.demo.keypoints - truth.keypoints).max() < 1e-9
+
+
+def test_zero_distortion_needs_no_opencv_and_nonzero_says_how_to_get_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "cv2", None)  # import cv2 now fails
+    pixels = np.array([[100.0, 50.0]])
+    zero = _camera(distortion=np.zeros(5))
+    assert not zero.distorted and np.array_equal(zero.undistort(pixels), pixels)
+    with pytest.raises(ContactLearnError, match=r"undistorting .* needs OpenCV: .*contactlearn\[vision\]"):
+        _camera(distortion=PLUMB_BOB).lift(pixels, [1.0])
+
+
 def test_image_keypoints_file_round_trip(tmp_path):
     view = image_keypoints(rake_demo(seed=0).demo, _camera(), pixel_noise=0.3)
     wrist = ImageKeypoints(view.t, view.pixels, view.depth, labels=view.labels,
@@ -170,7 +239,9 @@ def test_cli_lift_writes_the_demonstration_and_its_figure(tmp_path, capsys):
 
 BAD_CAMERAS = [
     ({"format": "other"}, "field 'format': expected 'contactlearn.camera'"),
-    ({"version": 2}, "field 'version': expected an integer 1..1"),
+    ({"version": 3}, "field 'version': expected an integer 1..2"),
+    ({"distortion": [0.1, 0.2, 0.0]}, "field 'distortion': expected 4, 5, 8, 12 or 14 finite"),
+    ({"distortion": [0.1, None, 0.0, 0.0]}, "field 'distortion': expected 4, 5, 8, 12 or 14 finite"),
     ({"fx": -1.0}, "field 'fx': expected a positive focal length"),
     ({"cy": None}, "field 'cy': expected a finite principal point"),
     ({"T_camera_in_base": [[1, 0], [0, 1]]}, "field 'T_camera_in_base': expected a homogeneous"),

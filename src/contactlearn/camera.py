@@ -4,16 +4,21 @@ Conventions (those of OpenCV, ROS ``*_optical_frame`` and the RealSense SDK): a 
 ``(u, v)`` [px] counts right and down from the centre of the top-left pixel; the camera's
 optical frame has x right, y down and z forward along the optical axis; *depth* is a point's z
 in that frame [m] (what a depth image aligned to the colour image stores), not its range along
-the ray. Lens distortion is not modelled: undistort the pixels first (a RealSense D435's
-colour stream reports none).
+the ray. Lens distortion is OpenCV's model: ``distortion`` holds its coefficients in OpenCV's
+order ``(k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2, s3, s4[, tx, ty]]]])`` (ROS ``plumb_bob`` is
+the 5-vector, ``rational_polynomial`` the 8-vector); pixels are undistorted before they are
+lifted and distorted when points are projected (with OpenCV, the ``[vision]`` extra, unless every
+coefficient is 0, as a RealSense D435's colour stream reports).
 
 Camera file (versioned JSON, ``save``/``load``)::
 
-    {"format": "contactlearn.camera", "version": 1,
+    {"format": "contactlearn.camera", "version": 2,
      "fx": 615.3, "fy": 615.1, "cx": 322.4, "cy": 241.7, "width": 640, "height": 480,
+     "distortion": [0.1, -0.2, 0.0, 0.0, 0.05],
      "T_camera_in_base": [[...], [...], [...], [0, 0, 0, 1]]}
 
-``width``/``height``, ``T_camera_in_base`` (the optical frame in the robot base frame, 4x4) and
+``width``/``height``, ``distortion`` (new in version 2; version 1 files, without it, still
+load), ``T_camera_in_base`` (the optical frame in the robot base frame, 4x4) and
 ``T_camera_in_tcp`` (in the robot's TCP frame: the hand-eye calibration of a wrist camera) are
 optional; a camera on a moving wrist gets its pose per frame from the keypoints file, as
 ``T_camera_in_base`` or as the robot's ``T_tcp_in_base`` (then composed with ``T_camera_in_tcp``).
@@ -32,14 +37,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import CameraFormatError
+from .errors import CameraFormatError, ContactLearnError
 from .fileio import write_text_atomic
 from .geometry import check_pose
 
 Array = NDArray[np.float64]
 
 FORMAT = "contactlearn.camera"
-VERSION = 1
+VERSION = 2
+#: How many coefficients an OpenCV distortion vector may have.
+DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
+#: Undistortion iterates OpenCV's inverse of the distortion to this change [normalized units]
+#: (1e-12 of the focal length: far below a pixel), or 100 times (OpenCV's default stops at 5).
+_UNDISTORT_CRITERIA = (3, 100, 1e-12)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS
 
 
 @dataclass(frozen=True)
@@ -54,6 +64,7 @@ class PinholeCamera:
         Principal point.
     width, height : int or None [px]
         Image size; pixels outside it have no depth.
+    distortion : (4,), (5,), (8,), (12,) or (14,) OpenCV distortion coefficients, or None (none).
     T_camera_in_base : (4, 4) optical frame in base frame [m], or None when given per frame.
     T_camera_in_tcp : (4, 4) optical frame in the TCP frame [m] (a wrist camera), or None.
     """
@@ -66,6 +77,7 @@ class PinholeCamera:
     height: int | None = None
     T_camera_in_base: Array | None = None
     T_camera_in_tcp: Array | None = None
+    distortion: Array | None = None
 
     def __post_init__(self) -> None:
         for name in ("fx", "fy"):
@@ -90,20 +102,56 @@ class PinholeCamera:
                 except (TypeError, ValueError) as error:
                     raise CameraFormatError(str(error)) from None
                 object.__setattr__(self, name, pose)
+        if self.distortion is not None:
+            object.__setattr__(self, "distortion", _check_distortion(self.distortion))
+
+    @property
+    def matrix(self) -> Array:
+        """(3, 3) the camera matrix K [px]."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distorted(self) -> bool:
+        """Whether the lens distortion is other than none (some coefficient is not 0)."""
+        return self.distortion is not None and bool(np.any(self.distortion != 0.0))
+
+    def undistort(self, pixels: ArrayLike) -> Array:
+        """The pixels an ideal pinhole camera with the same K would have seen.
+
+        Parameters
+        ----------
+        pixels : (..., 2) [px] as the (distorting) camera saw them; NaN stays NaN
+
+        Returns
+        -------
+        (..., 2) [px]
+        """
+        uv = np.asarray(pixels, dtype=np.float64)
+        if not self.distorted:
+            return uv
+        cv2 = import_cv2("undistorting the pixels of a camera with lens distortion")
+        flat = uv.reshape(-1, 2)
+        ok = np.all(np.isfinite(flat), axis=1)
+        out = np.full_like(flat, np.nan)
+        if ok.any():
+            src = np.ascontiguousarray(flat[ok]).reshape(-1, 1, 2)
+            out[ok] = cv2.undistortImagePoints(src, self.matrix, self.distortion, None,
+                                               _UNDISTORT_CRITERIA).reshape(-1, 2)  # fmt: skip
+        return out.reshape(uv.shape)
 
     def lift(self, pixels: ArrayLike, depth: ArrayLike) -> Array:
         """Back-project pixels with their depth into the optical frame.
 
         Parameters
         ----------
-        pixels : (..., 2) [px]
+        pixels : (..., 2) [px] as the camera saw them (undistorted here)
         depth : (...) [m], z in the optical frame; 0, negative or NaN: no depth
 
         Returns
         -------
         (..., 3) points in the optical frame [m]; NaN where there is no depth.
         """
-        uv = np.asarray(pixels, dtype=np.float64)
+        uv = self.undistort(pixels)
         z = np.asarray(depth, dtype=np.float64)
         with np.errstate(invalid="ignore"):
             z = np.where(z > 0.0, z, np.nan)
@@ -120,13 +168,19 @@ class PinholeCamera:
 
         Returns
         -------
-        pixels : (..., 2) [px]
+        pixels : (..., 2) [px], with the lens distortion
         depth : (...) [m]
         """
         p = np.asarray(points, dtype=np.float64)
         z = p[..., 2]
-        uv = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
-        return uv, z
+        if not self.distorted:
+            uv = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+            return uv, z
+        cv2 = import_cv2("projecting through a camera with lens distortion")
+        flat = p.reshape(-1, 3)
+        normalized = np.column_stack([flat[:, :2] / flat[:, 2:], np.ones(len(flat))])  # at z = 1
+        uv, _ = cv2.projectPoints(normalized, np.zeros(3), np.zeros(3), self.matrix, self.distortion)
+        return uv.reshape(*p.shape[:-1], 2), z
 
     def inside(self, pixels: ArrayLike) -> NDArray[np.bool_]:
         """(...) True where a pixel (..., 2) [px] lies on the image (everywhere if no size)."""
@@ -143,6 +197,8 @@ class PinholeCamera:
                                 "cx": self.cx, "cy": self.cy}  # fmt: skip
         if self.width is not None:
             data["width"], data["height"] = self.width, self.height
+        if self.distortion is not None:
+            data["distortion"] = self.distortion.tolist()
         for name in ("T_camera_in_base", "T_camera_in_tcp"):
             if getattr(self, name) is not None:
                 data[name] = getattr(self, name).tolist()
@@ -184,7 +240,35 @@ class PinholeCamera:
             msg = "camera: field 'width'/'height': expected both or neither"
             raise CameraFormatError(msg)
         return cls(data["fx"], data["fy"], data["cx"], data["cy"], data.get("width"), data.get("height"),
-                   data.get("T_camera_in_base"), data.get("T_camera_in_tcp"))  # fmt: skip
+                   data.get("T_camera_in_base"), data.get("T_camera_in_tcp"),
+                   data.get("distortion"))  # fmt: skip
+
+
+def import_cv2(purpose: str):
+    """The ``cv2`` module (OpenCV), or a one-line error saying what needs it and how to get it."""
+    try:
+        import cv2
+    except ImportError:
+        msg = f"{purpose} needs OpenCV: install contactlearn[vision] (opencv-python-headless)"
+        raise ContactLearnError(msg) from None
+    return cv2
+
+
+def _check_distortion(value: Any) -> Array:
+    try:
+        coefficients = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        coefficients = np.full(1, np.nan)
+    if (
+        coefficients.ndim != 1
+        or len(coefficients) not in DISTORTION_LENGTHS
+        or not np.all(np.isfinite(coefficients))
+    ):
+        lengths = ", ".join(map(str, DISTORTION_LENGTHS[:-1])) + f" or {DISTORTION_LENGTHS[-1]}"
+        msg = (f"camera: field 'distortion': expected {lengths} finite OpenCV coefficients "
+               f"(k1, k2, p1, p2[, k3...]), got {value!r}")  # fmt: skip
+        raise CameraFormatError(msg)
+    return coefficients
 
 
 def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0, 0.0, 1.0)) -> Array:
