@@ -38,7 +38,8 @@ def cable_csv(tmp_path):
     [
         ("", "empty file"),
         ("t,label,kp0_x,kp0_y\n0,0,1,2\n", "header column"),
-        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,nan\n1,0,1,2,3\n", "field 'kp0_z'"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,nan\n1,0,1,2,3\n", "1 with a missing keypoint"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,3\n0,0,1,2,4\n", "field 't': frames 0 and 1"),
         ("t,label,kp0_x,kp0_y,kp0_z\n1,0,1,2,3\n0,0,1,2,3\n", "field 't'"),
     ],
 )
@@ -112,6 +113,30 @@ def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
     truth = cable_demo(seed=0).demo.labels
     assert np.mean(labels == truth) > 0.9  # the issue's agreement target
     assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_segment_cleans_the_recording_and_says_what_it_dropped(tmp_path, capsys):
+    """Issue 9: repeats, a (0, 0, 0) first frame before a 4.5 s gap and a 1e12 coordinate."""
+    demo = cable_demo(seed=0).demo
+    rows = np.sort(np.r_[np.arange(demo.n_frames), np.arange(5, 400, 20)])  # 20 frames sent twice
+    t, keypoints = np.r_[-4.5, demo.t[rows]], np.concatenate([np.zeros((1, 1, 3)), demo.keypoints[rows]])
+    keypoints[200, 0, 2] = 1e12
+    lines = ["t,kp0_x,kp0_y,kp0_z"] + [f"{a:.4f},{x:.6f},{y:.6f},{z:.6f}" for a, (x, y, z) in
+                                        zip(t, keypoints[:, 0], strict=True)]  # fmt: skip
+    path = tmp_path / "glitchy.csv"
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "labels.csv"
+    code, err = run(capsys, "segment", str(path), "-o", str(out))
+    assert code == 0, err
+    assert (
+        "glitchy.csv: dropped 20 repeated frame(s); dropped 1 frame(s) with a missing keypoint (zero "
+        "or not finite); dropped 1 frame(s) of impossible jumps (> 5 m/s) (of 471 rows)"
+    ) in err
+    written = out.read_text().splitlines()[1:]
+    assert len(written) == 471 and [float(r.split(",")[0]) for r in written] == pytest.approx(t, abs=1e-4)
+    labels = np.array([int(r.split(",")[1]) for r in written])
+    keep = np.r_[False, np.diff(t) > 0]  # one row per frame, the depth miss left out
+    assert np.mean(labels[keep] == demo.labels) > 0.9
 
 
 def _dropped(err: str) -> int:

@@ -17,7 +17,7 @@ def write(tmp_path, text, name="d.csv"):
 
 def test_csv_round_trip(tmp_path):
     rng = np.random.default_rng(0)
-    demo = Demonstration(np.arange(20) * 0.05, rng.normal(size=(20, 4, 3)) * 0.1, np.repeat([0, 1], 10))
+    demo = Demonstration(np.arange(20) * 0.05, rng.normal(size=(20, 4, 3)) * 0.01, np.repeat([0, 1], 10))
     demo.to_csv(tmp_path / "r.csv")
     back = load_demo(tmp_path / "r.csv")
     assert np.allclose(back.keypoints, demo.keypoints, atol=1e-6)
@@ -32,7 +32,7 @@ def test_csv_without_label_column(tmp_path):
 
 def test_npz_round_trip(tmp_path):
     t = np.arange(5) * 0.1
-    keypoints = np.zeros((5, 1, 3))
+    keypoints = np.ones((5, 1, 3))
     np.savez(tmp_path / "d.npz", t=t, keypoints=keypoints, labels=np.zeros(5, int))
     demo = load_demo(tmp_path / "d.npz")
     assert np.array_equal(demo.t, t) and np.array_equal(demo.labels, np.zeros(5))
@@ -47,8 +47,11 @@ def test_npz_round_trip(tmp_path):
         (HEADER + ",kp1_x\n0,0,1,2,3,4\n", r"header column 'kp1_x', expected 'end of header'"),
         ("time,label,kp0_x,kp0_y,kp0_z\n", r"column 1 is 'time', expected 't'"),
         (HEADER + "\n0,0,1,2,3\n1,0,1,2\n", r"row 3 has 4 fields, expected 5"),
-        (HEADER + "\n0,0,1,nan,3\n1,0,1,2,3\n", r"row 2, field 'kp0_y': expected a finite number"),
-        (HEADER + "\n0,0,1,2,3\n0,0,1,2,3\n", r"field 't': expected strictly increasing"),
+        (HEADER + "\nnan,0,1,2,3\n1,0,1,2,3\n", r"row 2, field 't': expected a finite number"),
+        (HEADER + "\n0,0,1,nan,3\n1,0,1,2,3\n", r"only 1 of 2 rows .* 1 with a missing keypoint"),
+        (HEADER + "\n0,0,1,2,3\n0,0,1,2,3\n", r"only 1 of 2 rows .* dropping 1 repeated"),
+        (HEADER + "\n0,0,1,2,3\n0,0,1,2,4\n", r"frames 0 and 1 .* share t=0.0 but differ"),
+        (HEADER + "\n1,0,1,2,3\n0,0,1,2,3\n", r"field 't': expected increasing times, t\[1\]=0.0 after 1.0"),
         (HEADER + "\n0,0,1,2,x\n", r"row 2: expected numbers"),
         (
             "t,label,kp0_x,kp0_y,kp0_z,kp1_x,kp1_y,kp1_z\n0,0,1,2,3,4,5,6\n1,0,1,2,3,4,5,6\n",

@@ -20,14 +20,15 @@ import csv
 import io
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import DemoFormatError
 from .fileio import atomic_output, write_text_atomic
+from .hygiene import MAX_SPEED, Hygiene, clean_rows
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,44 @@ class Demonstration:
     keypoints: NDArray[np.float64]
     labels: NDArray[np.int64] | None = None
     source: str = "<array>"
+    #: What cleaning the recorded rows dropped (:mod:`contactlearn.hygiene`); None if not cleaned.
+    hygiene: Hygiene | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         _validate(self)
+
+    @classmethod
+    def from_rows(
+        cls,
+        t: ArrayLike,
+        keypoints: ArrayLike,
+        labels: ArrayLike | None = None,
+        *,
+        source: str = "<array>",
+        max_speed: float = MAX_SPEED,
+    ) -> Demonstration:
+        """A demonstration from recorded rows, cleaned first (:func:`~contactlearn.hygiene.clean_rows`).
+
+        Parameters
+        ----------
+        t : (R,) [s] non-decreasing
+        keypoints : (R, K, 3) [m] base frame; NaN or (0, 0, 0) where a keypoint is missing
+        labels : (R,) int, optional
+        source : named in messages
+        max_speed : [m/s] the speed no keypoint exceeds (faster jumps are glitches)
+
+        Returns
+        -------
+        Demonstration
+            The kept frames, with ``hygiene`` saying what was dropped.
+        """
+        t = np.asarray(t, dtype=np.float64)
+        keypoints = np.asarray(keypoints, dtype=np.float64)
+        labels = None if labels is None else np.asarray(labels)
+        _check_shapes(source, t, keypoints, labels)
+        report = clean_rows(t, keypoints, labels, source=source, max_speed=max_speed)
+        kept = report.kept
+        return cls(t[kept], keypoints[kept], None if labels is None else labels[kept], source, report)
 
     @property
     def n_frames(self) -> int:
@@ -61,7 +97,8 @@ class Demonstration:
         return self.keypoints.shape[1]
 
     @classmethod
-    def from_csv(cls, path: str | os.PathLike[str]) -> Demonstration:
+    def from_csv(cls, path: str | os.PathLike[str], *, max_speed: float = MAX_SPEED) -> Demonstration:
+        """Read and clean (:meth:`from_rows`) a CSV demonstration."""
         path = Path(path)
         text = _read_text(path)
         rows = list(csv.reader(io.StringIO(text)))
@@ -80,18 +117,20 @@ class Demonstration:
         if has_label:
             labels = _labels(path, values[:, 1])
         keypoints = values[:, start:].reshape(len(body), n_keypoints, 3)
-        return cls(values[:, 0], keypoints, labels, str(path))
+        return cls.from_rows(values[:, 0], keypoints, labels, source=str(path), max_speed=max_speed)
 
     @classmethod
-    def from_npz(cls, path: str | os.PathLike[str]) -> Demonstration:
+    def from_npz(cls, path: str | os.PathLike[str], *, max_speed: float = MAX_SPEED) -> Demonstration:
+        """Read and clean (:meth:`from_rows`) an NPZ demonstration."""
         path = Path(path)
         arrays = _read_npz(path, required=("t", "keypoints"), allowed={"t", "keypoints", "labels"})
         labels = arrays.get("labels")
-        return cls(
+        return cls.from_rows(
             np.asarray(arrays["t"], dtype=np.float64),
             np.asarray(arrays["keypoints"], dtype=np.float64),
             None if labels is None else _labels(path, labels),
-            str(path),
+            source=str(path),
+            max_speed=max_speed,
         )
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
@@ -248,13 +287,13 @@ def save_demo(demo: Demonstration, path: str | os.PathLike[str]) -> None:
         raise DemoFormatError(msg)
 
 
-def load_demo(path: str | os.PathLike[str]) -> Demonstration:
-    """Load a demonstration by its suffix: ``.csv`` or ``.npz``."""
+def load_demo(path: str | os.PathLike[str], *, max_speed: float = MAX_SPEED) -> Demonstration:
+    """Load a demonstration by its suffix, ``.csv`` or ``.npz``, cleaned (:meth:`Demonstration.from_rows`)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".csv":
-        return Demonstration.from_csv(path)
+        return Demonstration.from_csv(path, max_speed=max_speed)
     if suffix == ".npz":
-        return Demonstration.from_npz(path)
+        return Demonstration.from_npz(path, max_speed=max_speed)
     msg = f"{path}: unknown demonstration format '{suffix}', expected .csv or .npz"
     raise DemoFormatError(msg)
 
@@ -319,12 +358,16 @@ def _parse_rows(path: Path, header: list[str], body: list[list[str]]) -> NDArray
         except ValueError:
             msg = f"{path}: row {i + 2}: expected numbers, got {','.join(row)[:60]!r}"
             raise DemoFormatError(msg) from None
-    bad = np.argwhere(~np.isfinite(values))
-    if len(bad):
+    bad = np.argwhere(~np.isfinite(values[:, : _first_keypoint_column(header)]))
+    if len(bad):  # a keypoint that is not finite is missing: the hygiene step drops its frame
         row, col = bad[0]
         msg = f"{path}: row {row + 2}, field '{header[col]}': expected a finite number, got NaN/Inf"
         raise DemoFormatError(msg)
     return values
+
+
+def _first_keypoint_column(header: list[str]) -> int:
+    return 2 if len(header) > 1 and header[1] == "label" else 1
 
 
 def _labels(path: Path | str, raw: NDArray) -> NDArray[np.int64]:
@@ -338,22 +381,27 @@ def _labels(path: Path | str, raw: NDArray) -> NDArray[np.int64]:
 def _validate(demo: Demonstration) -> None:
     src = demo.source
     t, keypoints = demo.t, demo.keypoints
-    _check_times(src, t)
+    _check_shapes(src, t, keypoints, demo.labels)
+    _check_times(src, t)  # a cleaned demonstration: one frame per time
+    if not np.all(np.isfinite(keypoints)):
+        msg = f"{src}: field 'keypoints': expected finite numbers, got NaN/Inf"
+        raise DemoFormatError(msg)
+
+
+def _check_shapes(src: str, t: NDArray, keypoints: NDArray, labels: NDArray | None) -> None:
+    _check_times(src, t, strictly_increasing=False)
     if keypoints.ndim != 3 or keypoints.shape[0] != len(t) or keypoints.shape[2] != 3:
         msg = f"{src}: field 'keypoints': expected shape ({len(t)}, K, 3), got {keypoints.shape}"
         raise DemoFormatError(msg)
     if keypoints.shape[1] == 2:
         msg = f"{src}: field 'keypoints': 2 keypoints give neither a position nor a pose, expected 1 or >= 3"
         raise DemoFormatError(msg)
-    if not np.all(np.isfinite(keypoints)):
-        msg = f"{src}: field 'keypoints': expected finite numbers, got NaN/Inf"
-        raise DemoFormatError(msg)
-    if demo.labels is not None and demo.labels.shape != t.shape:
-        msg = f"{src}: field 'labels': expected shape {t.shape}, got {demo.labels.shape}"
+    if labels is not None and labels.shape != t.shape:
+        msg = f"{src}: field 'labels': expected shape {t.shape}, got {labels.shape}"
         raise DemoFormatError(msg)
 
 
-def _check_times(src: str, t: NDArray[np.float64]) -> None:
+def _check_times(src: str, t: NDArray[np.float64], *, strictly_increasing: bool = True) -> None:
     if t.ndim != 1 or len(t) < 2:
         msg = f"{src}: field 't': expected shape (N,) with N >= 2, got {t.shape}"
         raise DemoFormatError(msg)
@@ -361,7 +409,7 @@ def _check_times(src: str, t: NDArray[np.float64]) -> None:
         msg = f"{src}: field 't': expected finite numbers, got NaN/Inf"
         raise DemoFormatError(msg)
     steps = np.diff(t)
-    if np.any(steps <= 0):
+    if strictly_increasing and np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
         msg = f"{src}: field 't': expected strictly increasing times, t[{i + 1}]={t[i + 1]} after {t[i]}"
         raise DemoFormatError(msg)

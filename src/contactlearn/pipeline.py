@@ -43,10 +43,17 @@ class DemoResult:
         """(M,) [s] time of the kept frames."""
         return self.demo.t[self.poses.kept]
 
+    @property
+    def t_input(self) -> NDArray[np.float64]:
+        """(R,) [s] time of every row of the recording (before hygiene and the rigidity gate)."""
+        return self.demo.t if self.demo.hygiene is None else self.demo.hygiene.t_input
+
     def labels_per_input_frame(self) -> NDArray[np.int64]:
-        """(N,) mode of every input frame; a dropped frame takes the label of the nearest kept one."""
-        kept_t = self.t
-        nearest = np.abs(self.demo.t[:, None] - kept_t[None, :]).argmin(axis=1)
+        """(R,) mode of every row of the recording; a dropped row takes the label of the nearest
+        kept frame in time (the earlier one on a tie)."""
+        kept_t, rows = self.t, self.t_input
+        after = np.clip(np.searchsorted(kept_t, rows), 1, len(kept_t) - 1)
+        nearest = np.where(rows - kept_t[after - 1] <= kept_t[after] - rows, after - 1, after)
         return self.segmentation.labels[nearest]
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..hygiene import MAX_SPEED
 from ._common import (
     add_max_deviation,
     parse_constraints,
@@ -29,6 +30,7 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--use-labels", action="store_true", help="segment by the files' labels")
     p.add_argument("--plot", metavar="DIR", help="draw segmentation and fitted geometry")
     add_max_deviation(p)
+    add_max_speed(p)
     p.add_argument(
         "--force-threshold",
         type=positive_number,
@@ -50,7 +52,7 @@ def _run_fit(args: argparse.Namespace) -> None:
     from ..demonstration import load_demo
     from ..pipeline import learn_task
 
-    demos = [load_demo(path) for path in args.demos]
+    demos = [load_demo(path, max_speed=args.max_speed) for path in args.demos]
     result = learn_task(
         demos,
         modes=parse_modes(args.modes),
@@ -62,12 +64,7 @@ def _run_fit(args: argparse.Namespace) -> None:
         window=args.window,
     )
     for demo_result in result.demos:
-        dropped = demo_result.poses.n_dropped
-        if dropped:
-            say(
-                f"{demo_result.demo.source}: dropped {dropped} of {demo_result.demo.n_frames} frames "
-                "whose keypoints don't fit a rigid pose"
-            )
+        _report_drops(demo_result)
     for mode, fit, scores in zip(result.model.modes, result.fits, result.scores, strict=True):
         say(_describe_fit(mode.name, fit))
         for warning in _close_call_warnings(mode.name, fit.type, scores):
@@ -81,6 +78,27 @@ def _run_fit(args: argparse.Namespace) -> None:
             say(f"wrote {path}")
     result.model.save(args.output)
     say(f"wrote {args.output}")
+
+
+def add_max_speed(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--max-speed",
+        type=positive_number,
+        default=MAX_SPEED,
+        metavar="M/S",
+        help="drop frames a keypoint could only reach faster than this, as tracking glitches "
+        f"[m/s] (default {MAX_SPEED:g})",
+    )
+
+
+def _report_drops(result) -> None:
+    """Say what hygiene and the rigidity gate dropped from one demonstration."""
+    demo, source = result.demo, result.demo.source
+    if demo.hygiene is not None and demo.hygiene.summary():
+        say(f"{source}: {demo.hygiene.summary()} (of {len(demo.hygiene.t_input)} rows)")
+    if result.poses.n_dropped:
+        say(f"{source}: dropped {result.poses.n_dropped} of {demo.n_frames} frames whose keypoints don't "
+            "fit a rigid pose")  # fmt: skip
 
 
 def _close_call_warnings(name: str, chosen: str, scores: dict[str, float]) -> list[str]:
@@ -134,6 +152,7 @@ def add_segment(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
     p.add_argument("--plot", metavar="FILE", help="draw the segmentation (PNG)")
     add_max_deviation(p)
+    add_max_speed(p)
     p.set_defaults(run=_run_segment)
 
 
@@ -142,10 +161,11 @@ def _run_segment(args: argparse.Namespace) -> None:
     from ..fileio import write_text_atomic
     from ..pipeline import learn_segmentation
 
-    demo = load_demo(args.demo)
+    demo = load_demo(args.demo, max_speed=args.max_speed)
     result = learn_segmentation(demo, modes=parse_modes(args.modes), max_deviation=args.max_deviation / 1e3)
+    _report_drops(result)
     labels = result.labels_per_input_frame()
-    rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(demo.t, labels, strict=True))]
+    rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(result.t_input, labels, strict=True))]
     if args.plot:
         from ..plots import plot_segmentation
 
