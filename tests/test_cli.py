@@ -52,22 +52,48 @@ def test_fit_bad_demo_exits_1_and_writes_nothing(tmp_path, capsys, content, matc
     assert not out.exists() and list(tmp_path.iterdir()) == [demo]
 
 
-def test_fit_unknown_constraint_type(tmp_path, capsys, cable_csv):
-    code, err = run(
+def usage_error(capsys, *argv):
+    """The last stderr line of a usage error (exit 2)."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(list(argv))
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def test_fit_unknown_constraint_type_is_bad_usage(tmp_path, capsys, cable_csv):
+    line = usage_error(
         capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--constraints", "free,spring"
     )
-    assert code == 1 and "unknown constraint type 'spring'" in one_line_error(err)
+    assert "--constraints: unknown constraint type 'spring'" in line
 
 
-@pytest.mark.parametrize("known", ["1radius=0.28", "x.radius=1", "1.radius=abc", "1.radius="])
-def test_fit_bad_known_syntax(tmp_path, capsys, cable_csv, known):
-    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--known", known)
-    assert code == 1 and "expected MODE.PARAM=VALUE" in one_line_error(err)
+BAD_KNOWN = ["1radius=0.28", "x.radius=1", "1.radius=abc", "1.radius=", "1.radius=-0_002", "1.radius=inf",
+             "x1.radius=1", "1.=2"]  # fmt: skip
 
 
-def test_fit_bad_modes(tmp_path, capsys, cable_csv):
-    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--modes", "0")
-    assert code == 1 and "--modes: expected 'auto' or a positive integer" in one_line_error(err)
+@pytest.mark.parametrize("known", BAD_KNOWN)
+def test_fit_bad_known_syntax_is_bad_usage(tmp_path, capsys, cable_csv, known):
+    line = usage_error(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--known", known)
+    assert "--known: expected MODE.PARAM=VALUE" in line and repr(known) in line
+
+
+def test_fit_wrong_size_of_a_known_parameter_is_an_error(tmp_path, capsys, cable_csv):
+    out = tmp_path / "m.json"
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(out), "--known", "1.center=1,2")
+    assert code == 1 and "known 'center' must be 3 finite number(s), got [1.0, 2.0]" in one_line_error(err)
+    assert not out.exists()
+
+
+def test_fewer_constraint_types_than_labelled_modes_is_an_error(tmp_path, capsys, cable_csv):
+    args = ("fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--constraints", "free", "--use-labels")
+    code, err = run(capsys, *args)
+    assert code == 1 and "constraints: 1 type given for 3 modes" in one_line_error(err)
+
+
+@pytest.mark.parametrize("modes", ["0", "-1", "1_0", "two", " 2"])
+def test_fit_bad_modes_is_bad_usage(tmp_path, capsys, cable_csv, modes):
+    line = usage_error(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--modes", modes)
+    assert "--modes: expected 'auto' or a positive integer" in line
 
 
 def test_bad_usage_exits_2(capsys):
@@ -84,10 +110,10 @@ def test_module_entry_point_runs(flags):
     assert result.returncode == 0 and "fit" in result.stdout and "replay" in result.stdout
 
 
-def test_lengths_are_printed_in_mm_below_a_metre_else_in_metres():
+def test_lengths_are_printed_in_mm_to_a_tenth_below_ten_metres():
     from contactlearn.cli.learn import _length
 
-    assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19.4 m")
+    assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19355 mm")
 
 
 def test_fit_writes_a_model_with_the_true_pivots(tmp_path, capsys, cable_csv):

@@ -25,3 +25,7 @@ class FitError(ContactLearnError):
 
 class BagFormatError(ContactLearnError):
     """A recording lacks the topics or frames asked for, or cannot be read."""
+
+
+class OutputError(ContactLearnError):
+    """An output cannot be written there (a folder, a parent that is a file, no permission)."""

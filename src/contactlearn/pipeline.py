@@ -121,6 +121,10 @@ def learn_task(
     pose_kind = poses[0].pose_kind
     results = _segment_all(demos, poses, n_modes, use_labels, random_state, max_deviation)
     count = results[0].segmentation.n_modes
+    if types is not None and len(types) != count:
+        given = f"{len(types)} type" + ("s" if len(types) > 1 else "")
+        msg = f"constraints: {given} given for {count} modes (the labels of {demos[0].source})"
+        raise FitError(msg)
     _check_known(known, count, types)
     fits, scores = [], []
     for index in range(count):

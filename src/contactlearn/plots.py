@@ -35,7 +35,6 @@ def plot_task_fit(directory: str | os.PathLike[str], result: Any) -> list[Path]:
     import numpy as np
 
     out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
     written = []
     for demo in result.demos:
         path = out / f"segmentation_{Path(demo.demo.source).stem}.png"
@@ -369,7 +368,7 @@ def _equal_axes(ax: Any, points: Any) -> None:
 
 
 def _save_figure(fig: Any, path: Path) -> None:
-    """Write via a temp file in the same folder, then rename."""
+    """Write through :func:`contactlearn.fileio.atomic_output` (missing folders are created)."""
     from .fileio import atomic_output
 
     with atomic_output(path) as tmp:
@@ -555,7 +554,6 @@ def _equal_3d(ax) -> None:
 
 def _save(fig, path: str | os.PathLike[str]) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     _save_figure(fig, path)
     _pyplot().close(fig)
     return path

@@ -174,7 +174,6 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
     from . import plots
 
     out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
     model, demo_fit = run.model, run.fit.demos[0]
     kept = demo_fit.poses.kept
     figures = [

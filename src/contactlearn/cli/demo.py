@@ -3,17 +3,24 @@
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-from ._common import count
+from ..fileio import check_output_folder
+from ._common import count, progress, result
 
 
 def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the built-in default, end to end, in simulation")
-    p.add_argument("--task", choices=["cable", "rake"], default="cable")
+    p.add_argument(
+        "--task", choices=["cable", "rake"], default="cable", help="cable threading or raking along a table"
+    )
     p.add_argument("--seed", type=count, default=0, help="draws the scene and the noise (>= 0)")
-    p.add_argument("-o", "--output", default="out", metavar="DIR")
+    p.add_argument(
+        "-o",
+        "--output",
+        default="out",
+        metavar="DIR",
+        help="folder of the report, figures, demo, model and metrics (appears whole when new)",
+    )
     p.add_argument(
         "--quick",
         action="store_true",
@@ -32,28 +39,31 @@ def _run_demo(args: argparse.Namespace) -> None:
     import json
     import time
 
-    from tqdm import tqdm
-
     from ..fileio import write_text_atomic
     from ..report import write_demo_report
     from ..sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
     from ..sim.episode import metrics_document, progress_total, run_demo
     from ..sim.robot import import_mujoco
+    from ..sim.scenes import TIMESTEP
 
     import_mujoco()  # a missing [sim] extra is said before the progress bar starts
-    out = Path(args.output)
+    out = check_output_folder(args.output, flag="-o")
     start = time.perf_counter()
     camera = CameraSettings(view=workspace_view) if args.pinhole else None
-    with tqdm(
-        total=progress_total(quick=args.quick),
-        unit="step",
-        file=sys.stderr,
+    with progress(
+        total=round(progress_total(quick=args.quick) * TIMESTEP),
+        unit="sim s",
         desc=f"demo {args.task}",
-        leave=False,
-        mininterval=1.0,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} simulated s at most "
+        "[{elapsed}<{remaining}, {rate_fmt}]",
     ) as bar:
-        run = run_demo(args.task, seed=args.seed, quick=args.quick, camera=camera, on_step=bar.update)
-    out.mkdir(parents=True, exist_ok=True)
+        run = run_demo(
+            args.task,
+            seed=args.seed,
+            quick=args.quick,
+            camera=camera,
+            on_step=lambda steps: bar.update(steps * TIMESTEP),
+        )
     names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
     if run.recording.image is not None:  # what the camera saw, for `contactlearn lift`
         names |= {"keypoints": "keypoints.npz", "camera": "camera.json"}
@@ -63,9 +73,8 @@ def _run_demo(args: argparse.Namespace) -> None:
     run.model.save(out / names["model"])
     document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))
     write_text_atomic(out / names["metrics"], json.dumps(document, indent=1) + "\n")
-    report = write_demo_report(out, run, files=list(names.values()))
-    print(_demo_summary(document))
-    print(f"wrote {report} and {', '.join(str(out / n) for n in names.values())}")
+    write_demo_report(out, run, files=list(names.values()))
+    result(_demo_summary(document))
 
 
 def _demo_summary(document: dict) -> str:

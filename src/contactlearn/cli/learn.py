@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
+from ..fileio import check_output_folder
 from ._common import (
     add_max_deviation,
-    parse_constraints,
-    parse_known,
-    parse_modes,
+    constraint_types,
+    known_params,
+    known_value,
+    mode_count,
+    output_file,
+    plot_file,
     positive_count,
     positive_number,
+    result,
     say,
     warn,
 )
@@ -22,12 +26,29 @@ from ._common import (
 def add_fit(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit", help="learn a task model from demonstrations")
     p.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration CSV or NPZ files")
-    p.add_argument("-o", "--output", required=True, metavar="MODEL.json")
-    p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
-    p.add_argument("--constraints", default="auto", help="'auto' or types, e.g. free,radius")
-    p.add_argument("--known", action="append", default=[], metavar="I.PARAM=VALUE")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL.json", help="the task model (JSON)")
+    p.add_argument("--modes", type=mode_count, default="auto", help="'auto' or the number of modes")
+    p.add_argument(
+        "--constraints",
+        type=constraint_types,
+        default="auto",
+        metavar="auto|T,T,...",
+        help="'auto' or one type per mode, e.g. free,radius,radius",
+    )
+    p.add_argument(
+        "--known",
+        type=known_value,
+        action="append",
+        default=[],
+        metavar="I.PARAM=VALUE",
+        help="hold a parameter of mode I fixed [m], e.g. 1.radius=0.28 or 1.center=0.1,0.2,0.3 (repeatable)",
+    )
     p.add_argument("--use-labels", action="store_true", help="segment by the files' labels")
-    p.add_argument("--plot", metavar="DIR", help="draw segmentation and fitted geometry")
+    p.add_argument(
+        "--plot",
+        metavar="DIR",
+        help="draw the segmentation of each demo and each mode's fitted geometry into this folder",
+    )
     add_max_deviation(p)
     p.add_argument(
         "--force-threshold",
@@ -50,48 +71,48 @@ def _run_fit(args: argparse.Namespace) -> None:
     from ..demonstration import load_demo
     from ..pipeline import learn_task
 
+    output = output_file(args.output)
+    plot_folder = None if args.plot is None else check_output_folder(args.plot, flag="--plot")
     demos = [load_demo(path) for path in args.demos]
-    result = learn_task(
+    fitted = learn_task(
         demos,
-        modes=parse_modes(args.modes),
-        constraints=parse_constraints(args.constraints),
-        known=parse_known(args.known),
+        modes=args.modes,
+        constraints=args.constraints,
+        known=known_params(args.known),
         use_labels=args.use_labels,
         max_deviation=args.max_deviation / 1e3,
         force_threshold=args.force_threshold,
         window=args.window,
     )
-    for demo_result in result.demos:
+    for demo_result in fitted.demos:
         dropped = demo_result.poses.n_dropped
         if dropped:
             say(
                 f"{demo_result.demo.source}: dropped {dropped} of {demo_result.demo.n_frames} frames "
                 "whose keypoints don't fit a rigid pose"
             )
-    for mode, fit, scores in zip(result.model.modes, result.fits, result.scores, strict=True):
-        say(_describe_fit(mode.name, fit))
+    for mode, fit, scores in zip(fitted.model.modes, fitted.fits, fitted.scores, strict=True):
+        result(_describe_fit(mode.name, fit))
         for warning in _close_call_warnings(mode.name, fit.type, scores):
-            say(warning)
+            warn(warning)
         if not fit.determined:
             warn(f"mode {mode.name}: geometry not determined by the data: {fit.advice}")
-    if args.plot:
+    if plot_folder is not None:
         from ..plots import plot_task_fit
 
-        for path in plot_task_fit(args.plot, result):
-            say(f"wrote {path}")
-    result.model.save(args.output)
-    say(f"wrote {args.output}")
+        plot_task_fit(plot_folder, fitted)
+    fitted.model.save(output)
 
 
 def _close_call_warnings(name: str, chosen: str, scores: dict[str, float]) -> list[str]:
     from ..constraints.select import close_calls
 
     if chosen == "free":
-        return [f"warning: mode {name}: free space chosen, but {other} nearly holds (held-out "
+        return [f"mode {name}: free space chosen, but {other} nearly holds (held-out "
                 f"residual {_percent(ratio - 1)} over the bar): if the object is in contact here, force "
                 "the type with --constraints or loosen --max-deviation"
                 for other, ratio in close_calls(scores, chosen)]  # fmt: skip
-    return [f"warning: mode {name}: {chosen} holds by a narrow margin (held-out residual "
+    return [f"mode {name}: {chosen} holds by a narrow margin (held-out residual "
             f"{_percent(1 - ratio)} under the bar): if the object moves freely here, force free with "
             "--constraints" for _, ratio in close_calls(scores, chosen)]  # fmt: skip
 
@@ -111,28 +132,39 @@ def _describe_fit(name: str, fit) -> str:
     half_widths = fit.half_widths()
     unit = {p.name for p in get_constraint(fit.type).params if p.unit_norm}
     for key, value in fit.params.items():
-        values = ", ".join(f"{v:.4f}" for v in np.atleast_1d(value))
+        if key in unit:
+            values = "[" + ", ".join(f"{v:.4f}" for v in np.atleast_1d(value)) + "]"
+        else:
+            values = "[" + ", ".join(f"{v * 1e3:.1f}" for v in np.atleast_1d(value)) + "] mm"
         if key not in half_widths:
             spread = "known"
         elif key in unit:  # a unit direction: its region is an angle
             spread = f"95 % region {np.degrees(half_widths[key]):.2f} deg"
         else:
             spread = f"95 % region semi-axis {_length(half_widths[key])}"
-        lines.append(f"    {key} = [{values}] ({spread})")
+        lines.append(f"    {key} = {values} ({spread})")
     return "\n".join(lines)
 
 
 def _length(metres: float) -> str:
-    """A length for people: mm below a metre, else metres (an undetermined radius can be km)."""
-    return f"{metres * 1e3:.1f} mm" if metres < 1.0 else f"{metres:.1f} m"
+    """A length for people, in mm: to 0.1 mm below 10 m, whole mm above (an undetermined radius
+    can be km)."""
+    return f"{metres * 1e3:.1f} mm" if metres < 10.0 else f"{metres * 1e3:.0f} mm"
 
 
 def add_segment(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("segment", help="segment one demonstration into contact modes")
-    p.add_argument("demo", metavar="DEMO")
-    p.add_argument("-o", "--output", required=True, metavar="LABELS.csv")
-    p.add_argument("--modes", default="auto", help="'auto' or the number of modes")
-    p.add_argument("--plot", metavar="FILE", help="draw the segmentation (PNG)")
+    p.add_argument("demo", metavar="DEMO", help="demonstration CSV or NPZ file")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="LABELS.csv", help="t,label: one row per input frame"
+    )
+    p.add_argument("--modes", type=mode_count, default="auto", help="'auto' or the number of modes")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="draw the segmentation (a folder gets segmentation.png; a name without a figure "
+        "suffix gets .png)",
+    )
     add_max_deviation(p)
     p.set_defaults(run=_run_segment)
 
@@ -142,24 +174,22 @@ def _run_segment(args: argparse.Namespace) -> None:
     from ..fileio import write_text_atomic
     from ..pipeline import learn_segmentation
 
+    output = output_file(args.output)
+    plot = plot_file(args.plot, default_name="segmentation.png")
     demo = load_demo(args.demo)
-    result = learn_segmentation(demo, modes=parse_modes(args.modes), max_deviation=args.max_deviation / 1e3)
-    labels = result.labels_per_input_frame()
+    segmented = learn_segmentation(demo, modes=args.modes, max_deviation=args.max_deviation / 1e3)
+    labels = segmented.labels_per_input_frame()
     rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(demo.t, labels, strict=True))]
-    if args.plot:
+    if plot is not None:
         from ..plots import plot_segmentation
 
         plot_segmentation(
-            args.plot,
-            result.t,
-            result.poses.poses,
-            result.segmentation,
-            reference_labels=None if demo.labels is None else demo.labels[result.poses.kept],
+            plot,
+            segmented.t,
+            segmented.poses.poses,
+            segmented.segmentation,
+            reference_labels=None if demo.labels is None else demo.labels[segmented.poses.kept],
         )
-        say(f"wrote {args.plot}")
-    write_text_atomic(Path(args.output), "\n".join(rows) + "\n")
+    write_text_atomic(output, "\n".join(rows) + "\n")
     counts = np.bincount(labels)
-    say(
-        f"{args.demo}: {result.segmentation.n_modes} modes, frames per mode {counts.tolist()}; "
-        f"wrote {args.output}"
-    )
+    result(f"{args.demo}: {segmented.segmentation.n_modes} modes, frames per mode {counts.tolist()}")

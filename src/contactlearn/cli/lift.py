@@ -4,14 +4,20 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import count, say
+from ._common import count, output_file, plot_file, result
 
 
 def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("lift", help="lift image keypoints (pixels + depth) to a 3-D demonstration")
-    p.add_argument("keypoints", metavar="KEYPOINTS.npz", help="t, pixels, depth or depth_images")
-    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="intrinsics [and pose]")
-    p.add_argument("-o", "--output", required=True, metavar="DEMO.csv", help=".csv or .npz")
+    p.add_argument(
+        "keypoints", metavar="KEYPOINTS.npz", help="image keypoints: t, pixels, and depth or depth_images"
+    )
+    p.add_argument(
+        "--camera", required=True, metavar="CAMERA.json", help="the camera's intrinsics [and pose]"
+    )
+    p.add_argument(
+        "-o", "--output", required=True, metavar="DEMO.csv", help="the 3-D demonstration, .csv or .npz"
+    )
     p.add_argument(
         "--depth-radius",
         type=count,
@@ -19,7 +25,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         metavar="PX",
         help="half-width of the window a depth image is read in (median, holes ignored)",
     )
-    p.add_argument("--plot", metavar="FILE", help="draw the keypoints on the image and in 3-D (PNG)")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="draw the keypoints on the image and in 3-D (a folder gets lift.png; a name "
+        "without a figure suffix gets .png)",
+    )
     p.set_defaults(run=_run_lift)
 
 
@@ -28,16 +39,18 @@ def _run_lift(args: argparse.Namespace) -> None:
     from ..demonstration import ImageKeypoints, save_demo
     from ..keypoints import lift_keypoints
 
+    output = output_file(args.output)
+    plot = plot_file(args.plot, default_name="lift.png")
     camera = PinholeCamera.load(args.camera)
     image = ImageKeypoints.from_npz(args.keypoints)
     lifted = lift_keypoints(image, camera, depth_radius=args.depth_radius)
-    if args.plot:
+    if plot is not None:
         from ..plots import plot_lift
 
-        say(f"wrote {plot_lift(args.plot, image, lifted, camera)}")
-    save_demo(lifted.demo, args.output)
-    say(
+        plot_lift(plot, image, lifted, camera)
+    save_demo(lifted.demo, output)
+    result(
         f"{args.keypoints}: lifted {lifted.demo.n_frames} of {image.n_frames} frames of "
         f"{lifted.demo.n_keypoints} keypoints ({lifted.n_dropped} dropped: a keypoint without "
-        f"depth or off the image); wrote {args.output}"
+        "depth or off the image)"
     )

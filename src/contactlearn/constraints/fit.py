@@ -199,7 +199,7 @@ def fit_constraint(
     if len(poses) < MIN_FRAMES:
         msg = f"constraint '{kind}': expected at least {MIN_FRAMES} frames, got {len(poses)}"
         raise FitError(msg)
-    known_values = _check_known(cls, known)
+    known_values = check_known(cls, known)
     groups = _check_groups(groups, len(poses), kind)
     if cls.n_rows == 0:
         return _free_fit(kind, len(poses))
@@ -238,7 +238,8 @@ def fit_constraint(
 # --- input checks ---------------------------------------------------------------------------
 
 
-def _check_known(cls: type[Constraint], known: Mapping[str, ArrayLike] | None) -> Params:
+def check_known(cls: type[Constraint], known: Mapping[str, ArrayLike] | None) -> Params:
+    """``known`` as arrays of the type's parameter sizes; FitError naming a wrong name or size."""
     sizes = {p.name: p.size for p in cls.params}
     out: Params = {}
     for name, value in (known or {}).items():
@@ -450,7 +451,7 @@ def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str,
     only a minority of the frames predicts the rest badly. Used by the type selection.
     """
     cls = get_constraint(fit.type)
-    model = _model(cls, tuple(sorted(_check_known(cls, known))))
+    model = _model(cls, tuple(sorted(check_known(cls, known))))
     columns = pose_columns(check_poses(poses))
     theta = cls.flatten(fit.params)
     edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)

@@ -39,7 +39,7 @@ from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
 from .base import Array, chi_quantile, on_object
-from .fit import ConstraintFit, _check_groups, fit_constraint, held_out_residuals
+from .fit import ConstraintFit, _check_groups, check_known, fit_constraint, held_out_residuals
 
 #: Held-out residual (per row, in noise scales) up to which a constraint is taken to hold.
 HOLD_SCORE = 4.0
@@ -98,6 +98,8 @@ def select_constraint(
     poses = check_poses(poses)
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
     _check_known_used(names, known)
+    for name in names:  # a wrong size must be said, not make the types that have it fail
+        check_known(get_constraint(name), _known_for(name, known, pose_kind))
     demo_of = _check_groups(groups, len(poses), "selection")
     held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
             for name in names if get_constraint(name).n_rows}  # fmt: skip
