@@ -230,9 +230,9 @@ def test_cli_lift_writes_the_demonstration_and_its_figure(tmp_path, capsys):
     out = tmp_path / "demo.csv"
     code = main(["lift", str(keypoints), "--camera", str(camera_file), "-o", str(out),
                  "--plot", str(tmp_path / "lift.png")])  # fmt: skip
-    err = capsys.readouterr().err
-    assert code == 0, err
-    assert f"lifted {truth.n_frames} of {truth.n_frames} frames of 4 keypoints" in err
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert f"lifted {truth.n_frames} of {truth.n_frames} frames of 4 keypoints" in captured.out
     assert np.abs(load_demo(out).keypoints - truth.keypoints).max() < 1e-6  # CSV keeps 1 um
     assert (tmp_path / "lift.png").stat().st_size > 10_000
 
