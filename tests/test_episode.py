@@ -9,15 +9,15 @@ import pytest
 
 from contactlearn.geometry import pose_from_rotation_translation, poses_from_positions
 from contactlearn.model import Mode, TaskModel
-from contactlearn.sim.episode import (
-    EpisodeLog,
-    Perturbation,
+from contactlearn.sim.demo_run import model_frame_in_object
+from contactlearn.sim.loop import EpisodeLog
+from contactlearn.sim.metrics import (
     episode_metrics,
-    model_frame_in_object,
     model_geometry_errors,
     recovery_time,
     transition_latencies,
 )
+from contactlearn.sim.perturbations import Perturbation
 
 DT = 0.002
 
@@ -157,13 +157,9 @@ from contactlearn.sim import (  # noqa: E402
     make_env,
     record_demonstration,
 )
-from contactlearn.sim.episode import (  # noqa: E402
-    TASKS,
-    PerturbationPlan,
-    _controller,
-    _Hook,
-    run_episode,
-)
+from contactlearn.sim.loop import _Hook, run_episode  # noqa: E402
+from contactlearn.sim.perturbations import PerturbationPlan  # noqa: E402
+from contactlearn.sim.tasks import TASKS, make_controller  # noqa: E402
 
 
 class HoldStill:
@@ -265,7 +261,7 @@ def test_a_model_fitted_to_a_simulated_demo_recovers_the_scene_geometry(task, se
 
 def cable_episode(setup, max_time: float, *, desired_force: bool = True) -> EpisodeLog:
     env, model, T = setup
-    controller = _controller(model, T, TASKS["cable"], desired_force=desired_force)
+    controller = make_controller(model, T, TASKS["cable"], desired_force=desired_force)
     path = np.concatenate([m.trajectory_poses[:, :3, 3] for m in model.modes])
     return run_episode(env, controller, T, path=path, end_target=path[-1], n_modes=3, max_time=max_time)
 

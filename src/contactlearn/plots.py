@@ -412,7 +412,7 @@ def plot_episode(path: str | os.PathLike[str], log: Any, model: Any, *, title: s
     Parameters
     ----------
     path : output PNG
-    log : contactlearn.sim.episode.EpisodeLog
+    log : contactlearn.sim.loop.EpisodeLog
     model : contactlearn.model.TaskModel the monitor ran on
     title : figure title
     """

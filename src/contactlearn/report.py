@@ -66,7 +66,7 @@ def write_report(
     title : page title
     summary : scene and run facts, shown as a two-column table
     metrics : per controller variant (column), its episode metrics (see
-        :func:`contactlearn.sim.episode.episode_metrics`)
+        :func:`contactlearn.sim.metrics.episode_metrics`)
     geometry : fitted-against-true geometry errors (rows of :data:`GEOMETRY_ROWS`)
     figures : (caption, PNG file name) pairs
     files : names of the other outputs (demo CSV, model JSON, metrics JSON)
@@ -166,7 +166,7 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
     Parameters
     ----------
     directory : output folder (created)
-    run : contactlearn.sim.episode.DemoRun
+    run : contactlearn.sim.demo_run.DemoRun
     files : names of the other outputs already written there, linked from the page
     """
     import numpy as np
@@ -206,6 +206,8 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
                 plots.plot_lift(out / "lift.png", run.recording.image, _lifted(run), run.recording.view).name,
             )
         )
+    if run.observed.figures is not None:
+        figures.extend(run.observed.figures(out))
     for name, log in run.logs.items():
         title = f"{run.task}, {VARIANT_TITLES[name]}: true modes shaded, perturbations hatched"
         figures.append((title, plots.plot_episode(out / f"episode_{name}.png", log, model, title=title).name))

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import count
+from ._common import count, result, say
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -36,14 +36,16 @@ def _run_demo(args: argparse.Namespace) -> None:
 
     from ..fileio import write_text_atomic
     from ..report import write_demo_report
+    from ..sim.demo_run import progress_total, run_demo
     from ..sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
-    from ..sim.episode import metrics_document, progress_total, run_demo
+    from ..sim.observe import keypoint_observer
+    from ..sim.results import metrics_document
     from ..sim.robot import import_mujoco
 
     import_mujoco()  # a missing [sim] extra is said before the progress bar starts
     out = Path(args.output)
     start = time.perf_counter()
-    camera = CameraSettings(view=workspace_view) if args.pinhole else None
+    observe = keypoint_observer(CameraSettings(view=workspace_view) if args.pinhole else None)
     with tqdm(
         total=progress_total(quick=args.quick),
         unit="step",
@@ -52,20 +54,17 @@ def _run_demo(args: argparse.Namespace) -> None:
         leave=False,
         mininterval=1.0,
     ) as bar:
-        run = run_demo(args.task, seed=args.seed, quick=args.quick, camera=camera, on_step=bar.update)
+        run = run_demo(args.task, seed=args.seed, quick=args.quick, observe=observe, on_step=bar.update)
     out.mkdir(parents=True, exist_ok=True)
-    names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
-    if run.recording.image is not None:  # what the camera saw, for `contactlearn lift`
-        names |= {"keypoints": "keypoints.npz", "camera": "camera.json"}
-        run.recording.image.to_npz(out / names["keypoints"])
-        run.recording.view.save(out / names["camera"])
-    write_demo_csv(out / names["demo"], run.recording)
-    run.model.save(out / names["model"])
+    observed_files = run.observed.save(out) if run.observed.save is not None else []
+    write_demo_csv(out / "demo.csv", run.recording)
+    run.model.save(out / "model.json")
     document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))
-    write_text_atomic(out / names["metrics"], json.dumps(document, indent=1) + "\n")
-    report = write_demo_report(out, run, files=list(names.values()))
-    print(_demo_summary(document))
-    print(f"wrote {report} and {', '.join(str(out / n) for n in names.values())}")
+    write_text_atomic(out / "metrics.json", json.dumps(document, indent=1) + "\n")
+    files = ["demo.csv", "model.json", "metrics.json", *observed_files]
+    report = write_demo_report(out, run, files=files)
+    result(_demo_summary(document))
+    say(f"wrote {report} and {', '.join(str(out / n) for n in files)}")
 
 
 def _demo_summary(document: dict) -> str:

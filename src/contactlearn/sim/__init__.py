@@ -10,7 +10,12 @@ until an environment is built.
 - :mod:`.ground_truth`: the active constraint per step and the true geometry per mode;
 - :mod:`.demonstrator`: :func:`record_demonstration` (3-D keypoint noise, or through a pinhole
   RGB-D camera: :func:`workspace_view`), :func:`write_demo_csv`;
-- :mod:`.render`: :func:`render` offscreen pictures.
+- :mod:`.render`: :func:`render` offscreen pictures;
+- the closed loop of ``contactlearn demo``: :mod:`.observe` (how the demonstration is seen),
+  :mod:`.tasks` (settings and controller per task), :mod:`.loop` (:func:`~.loop.run_episode`,
+  :class:`~.loop.EpisodeStepper`), :mod:`.perturbations`, :mod:`.metrics`, :mod:`.demo_run`
+  (:func:`~.demo_run.run_demo`, the stages strung together) and :mod:`.results`
+  (``metrics.json``).
 
 Examples
 --------
