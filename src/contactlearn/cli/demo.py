@@ -41,15 +41,17 @@ def _run_demo(args: argparse.Namespace) -> None:
 
     from ..fileio import write_text_atomic
     from ..report import write_demo_report
+    from ..sim.demo_run import progress_total, run_demo
     from ..sim.demonstrator import CameraSettings, workspace_view, write_demo_csv
-    from ..sim.episode import metrics_document, progress_total, run_demo
+    from ..sim.observe import keypoint_observer
+    from ..sim.results import metrics_document
     from ..sim.robot import import_mujoco
     from ..sim.scenes import TIMESTEP
 
     import_mujoco()  # a missing [sim] extra is said before the progress bar starts
     out = check_output_folder(args.output, flag="-o")
     start = time.perf_counter()
-    camera = CameraSettings(view=workspace_view) if args.pinhole else None
+    observe = keypoint_observer(CameraSettings(view=workspace_view) if args.pinhole else None)
     with progress(
         total=round(progress_total(quick=args.quick) * TIMESTEP),
         unit="sim s",
@@ -61,19 +63,16 @@ def _run_demo(args: argparse.Namespace) -> None:
             args.task,
             seed=args.seed,
             quick=args.quick,
-            camera=camera,
+            observe=observe,
             on_step=lambda steps: bar.update(steps * TIMESTEP),
         )
-    names = {"demo": "demo.csv", "model": "model.json", "metrics": "metrics.json"}
-    if run.recording.image is not None:  # what the camera saw, for `contactlearn lift`
-        names |= {"keypoints": "keypoints.npz", "camera": "camera.json"}
-        run.recording.image.to_npz(out / names["keypoints"])
-        run.recording.view.save(out / names["camera"])
-    write_demo_csv(out / names["demo"], run.recording)
-    run.model.save(out / names["model"])
+    observed_files = run.observed.save(out) if run.observed.save is not None else []
+    write_demo_csv(out / "demo.csv", run.recording)
+    run.model.save(out / "model.json")
     document = metrics_document(run, wall_s=round(time.perf_counter() - start, 1))
-    write_text_atomic(out / names["metrics"], json.dumps(document, indent=1) + "\n")
-    write_demo_report(out, run, files=list(names.values()))
+    write_text_atomic(out / "metrics.json", json.dumps(document, indent=1) + "\n")
+    files = ["demo.csv", "model.json", "metrics.json", *observed_files]
+    write_demo_report(out, run, files=files)
     result(_demo_summary(document))
 
 
