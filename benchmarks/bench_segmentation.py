@@ -22,11 +22,11 @@ import numpy as np
 
 from contactlearn.demonstration import Demonstration
 from contactlearn.keypoints import poses_from_keypoints
-from contactlearn.segmentation import GMMSegmenter, segment
-from contactlearn.segmentation.segmenter import mode_penalty
+from contactlearn.segmentation import ConstraintSegmenter, segment
+from contactlearn.segmentation.constraint import mode_penalty
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
-MIN_DURATION = GMMSegmenter().min_duration  # [s] the per-mode penalty's motion time
+MIN_DURATION = ConstraintSegmenter().min_duration  # [s] the per-mode penalty's motion time
 N_DOF = {"position": 3, "pose": 6}
 
 
@@ -46,7 +46,7 @@ def bench_file(path: Path, repeat: int) -> dict:
         n_modes=int(reference.max()) + 1,
         pose_kind=kp.pose_kind,
         keypoints=kp.reference,
-        refine=False,
+        method="gmm",
     )
     expected = int(reference.max()) + 1
     penalty = mode_penalty(MIN_DURATION, t, N_DOF[kp.pose_kind])

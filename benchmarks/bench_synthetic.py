@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/bench_synthetic.py [--seeds N] [--noise M]``. For each generator
 (:func:`contactlearn.synthetic.cable_demo`, :func:`~contactlearn.synthetic.rake_demo` with and
-without its hinge) and seeds 0..N-1, ``learn_task`` with ``--modes auto --constraints auto``
+without its hinge) and seeds 0..N-1, ``fit_task`` with ``--modes auto --constraints auto``
 is *right* when it finds the true number of modes and types and its labels agree with the true
 ones on >= 90 % of the kept frames. ``--noise`` sets the keypoint noise [mm] of the rake (the
 cable generator keeps its own). The real data are benchmarked by ``bench_segmentation.py``.
@@ -15,13 +15,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from contactlearn.pipeline import learn_task
+from contactlearn.pipeline import fit_task
 from contactlearn.synthetic import SyntheticDemo, cable_demo, rake_demo
 
 
 def outcome(synthetic: SyntheticDemo) -> tuple[bool, str]:
     """(right, what was found) for one synthetic demonstration."""
-    result = learn_task([synthetic.demo])
+    result = fit_task([synthetic.demo])
     types = [fit.type for fit in result.fits]
     found = ",".join(types)
     if types != synthetic.types:

@@ -16,7 +16,7 @@ from contactlearn.cli import main
 from contactlearn.demonstration import ImageKeypoints, load_demo
 from contactlearn.errors import CameraFormatError, ContactLearnError, DemoFormatError
 from contactlearn.keypoints import lift_keypoints
-from contactlearn.pipeline import learn_task
+from contactlearn.pipeline import fit_task
 from contactlearn.synthetic import image_keypoints, rake_demo
 
 #: A D435-like colour camera 0.8 m above the rake's table, looking down at it from the side.
@@ -120,7 +120,7 @@ def test_lifted_noisy_views_learn_the_rake_task(seed):
     """Pixels (0.3 px) and depth (1 mm) noise, lifted: the task is learned as from 3-D keypoints."""
     synthetic = rake_demo(seed=seed, noise=0.0)
     view = image_keypoints(synthetic.demo, _camera(), pixel_noise=0.3, depth_noise=0.001, seed=2)
-    result = learn_task([lift_keypoints(view, _camera()).demo])
+    result = fit_task([lift_keypoints(view, _camera()).demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
     normal = result.fits[1].params["normal"]
     true_normal = synthetic.truth[1]["normal"]
@@ -345,5 +345,5 @@ def test_noise_along_some_directions_only_does_not_hide_the_hinge(pixel_noise, d
     synthetic = rake_demo(seed=0, noise=0.0)
     view = image_keypoints(synthetic.demo, _camera(), pixel_noise=pixel_noise, depth_noise=depth_noise,
                            seed=2)  # fmt: skip
-    result = learn_task([lift_keypoints(view, _camera()).demo])
+    result = fit_task([lift_keypoints(view, _camera()).demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]

@@ -85,7 +85,7 @@ def test_a_failing_command_leaves_none_of_its_outputs(tmp_path, capsys, cable_cs
         write_text_atomic(tmp_path / "plots" / "early.png", "x")
         raise FitError("late failure")
 
-    monkeypatch.setattr(pipeline, "learn_task", fail_after_the_figures)
+    monkeypatch.setattr(pipeline, "fit_task", fail_after_the_figures)
     assert (
         main(["fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--plot", str(tmp_path / "plots")]) == 1
     )

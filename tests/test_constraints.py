@@ -127,9 +127,9 @@ def test_learning_on_given_labels_does_not_import_scikit_learn():
 
     code = (
         "import sys; "
-        "from contactlearn.pipeline import learn_task; "
+        "from contactlearn.pipeline import fit_task; "
         "from contactlearn.synthetic import cable_demo; "
-        "learn_task([cable_demo(seed=0).demo], use_labels=True); "
+        "fit_task([cable_demo(seed=0).demo], use_labels=True); "
         "print(sorted(m for m in ('sklearn', 'scipy.stats') if m in sys.modules))"
     )
     env = {**os.environ, "PYTHONPATH": str(Path(contactlearn.__file__).parents[1])}

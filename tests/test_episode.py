@@ -149,7 +149,7 @@ def _rotation(rng) -> np.ndarray:
 
 mujoco = pytest.importorskip("mujoco")
 
-from contactlearn.pipeline import fit_task, learn_task  # noqa: E402
+from contactlearn.pipeline import fit_task  # noqa: E402
 from contactlearn.sim import (  # noqa: E402
     CableSceneParams,
     HandGains,
@@ -228,7 +228,7 @@ def cable_setup():
     """A fitted cable model (the pipeline on a simulated demonstration) and its scene."""
     env = make_env("cable", CableSceneParams.sample(5), seed=5)
     settings = TASKS["cable"]
-    fit = learn_task(
+    fit = fit_task(
         [record_demonstration(env, seed=5).to_demonstration()],
         force_threshold=settings.force_threshold,
         window=settings.window,
@@ -247,7 +247,7 @@ def test_a_model_fitted_to_a_simulated_demo_recovers_the_scene_geometry(task, se
     env = make_env(task, (CableSceneParams if task == "cable" else RakeSceneParams).sample(seed), seed=seed)
     model = fit_task(
         [record_demonstration(env, seed=seed).to_demonstration()], modes="auto", constraints="auto"
-    )
+    ).model
     errors = model_geometry_errors(model, env.true_constraints())
     assert errors["modes_found"] == "3/3"
     if task == "cable":

@@ -5,13 +5,13 @@ import pytest
 
 from contactlearn import FitError
 from contactlearn.geometry import transform_points
-from contactlearn.pipeline import fit_task, learn_task
+from contactlearn.pipeline import fit_task
 from contactlearn.synthetic import cable_demo, rake_demo
 
 
 def test_cable_pivots_recovered_from_two_demos():
     demos = [cable_demo(seed=s).demo for s in (0, 1)]
-    model = fit_task(demos, modes="auto", constraints="auto")
+    model = fit_task(demos, modes="auto", constraints="auto").model
     assert [m.constraint_type for m in model.modes] == ["free", "radius", "radius"]
     assert model.pose_kind == "position"
     truth = cable_demo(seed=0).truth
@@ -22,7 +22,7 @@ def test_cable_pivots_recovered_from_two_demos():
 
 def test_rake_plane_and_hinge_recovered():
     synthetic = rake_demo(seed=0)
-    model = fit_task([synthetic.demo], modes=3, constraints="auto")
+    model = fit_task([synthetic.demo], modes=3, constraints="auto").model
     assert [m.constraint_type for m in model.modes] == ["free", "line_on_plane", "hinge"]
     normal = model.modes[1].params["normal"] * np.sign(model.modes[1].params["normal"][2])
     angle = np.degrees(np.arccos(np.clip(normal @ synthetic.truth[1]["normal"], -1, 1)))
@@ -31,14 +31,16 @@ def test_rake_plane_and_hinge_recovered():
 
 def test_known_radius_is_kept():
     demos = [cable_demo(seed=0).demo]
-    model = fit_task(demos, modes=3, constraints=["free", "radius", "radius"], known={1: {"radius": 0.3}})
+    model = fit_task(
+        demos, modes=3, constraints=["free", "radius", "radius"], known={1: {"radius": 0.3}}
+    ).model
     assert float(model.modes[1].params["radius"]) == pytest.approx(0.3)
     assert "radius" not in model.modes[1].fit["covariance"]
 
 
 def test_use_labels_segments_by_the_stored_labels():
     synthetic = cable_demo(seed=2)
-    result = learn_task([synthetic.demo], use_labels=True, constraints=["free", "radius", "radius"])
+    result = fit_task([synthetic.demo], use_labels=True, constraints=["free", "radius", "radius"])
     assert np.array_equal(result.demos[0].segmentation.labels, synthetic.demo.labels)
 
 
@@ -61,7 +63,7 @@ def test_errors():
 def test_rake_demos_share_one_object_frame_when_pooled():
     """Each demo alone would pick its own reference frame; pooled, they must share one."""
     demos = [rake_demo(seed=s, hinge=False).demo for s in (0, 1)]
-    result = learn_task(demos, constraints=["free", "line_on_plane"], use_labels=True)
+    result = fit_task(demos, constraints=["free", "line_on_plane"], use_labels=True)
     assert np.array_equal(result.demos[0].poses.reference, result.demos[1].poses.reference)
     second = result.demos[1]
     mapped = transform_points(second.poses.poses[:, None], second.poses.reference)
@@ -75,7 +77,7 @@ def test_a_smooth_free_approach_is_not_split_off_as_a_contact(seed):
     """Seeds whose last ~3 s of free motion a line on a plane explains within the tolerance: the
     count penalty in a third of the pose's 6 DOFs keeps them free (in one DOF it split them)."""
     synthetic = rake_demo(seed=seed)
-    result = learn_task([synthetic.demo])
+    result = fit_task([synthetic.demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
     labels = result.demos[0].segmentation.labels
     assert np.mean(labels == synthetic.demo.labels[result.demos[0].poses.kept]) > 0.9

@@ -15,7 +15,7 @@ from contactlearn.constraints.select import select_constraint
 from contactlearn.demonstration import load_demo
 from contactlearn.geometry import transform_points
 from contactlearn.keypoints import poses_from_keypoints
-from contactlearn.pipeline import learn_task
+from contactlearn.pipeline import fit_task
 
 BACK_PIVOT = np.array([-0.31187662, -0.36479221, -0.03707742])
 PLUG = ["plug_1", "plug_2", "plug_3"]
@@ -191,14 +191,14 @@ POOLED_SELECTION = [
 @pytest.mark.parametrize(("names", "expected"), POOLED_SELECTION)
 def test_selection_on_pooled_stored_labels(data_dir, names, expected):
     demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
-    result = learn_task(demos, use_labels=True)
+    result = fit_task(demos, use_labels=True)
     assert [fit.type for fit in result.fits] == expected
 
 
 @pytest.mark.parametrize(("names", "expected"), [pytest.param(*p.values, id=p.id) for p in POOLED_SELECTION])
 def test_selection_on_pooled_automatic_segmentation(data_dir, names, expected):
     demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
-    assert [fit.type for fit in learn_task(demos).fits] == expected
+    assert [fit.type for fit in fit_task(demos).fits] == expected
 
 
 AUTO_MISSES = {
@@ -215,5 +215,5 @@ AUTO_MISSES = {
      for p in SELECTION],
 )  # fmt: skip
 def test_selection_on_automatic_segmentation(data_dir, name, expected):
-    result = learn_task([load_demo(data_dir / "demos" / f"{name}.csv")])
+    result = fit_task([load_demo(data_dir / "demos" / f"{name}.csv")])
     assert [fit.type for fit in result.fits] == expected

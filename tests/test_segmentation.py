@@ -16,7 +16,9 @@ from contactlearn.errors import FitError
 from contactlearn.geometry import pose_from_rotation_translation, poses_from_positions
 from contactlearn.keypoints import poses_from_keypoints
 from contactlearn.segmentation import (
+    ConstraintSegmenter,
     GMMSegmenter,
+    PoseTrack,
     Segmentation,
     contiguous_labels,
     motion_evidence,
@@ -24,7 +26,7 @@ from contactlearn.segmentation import (
     projected_weights,
     segment,
 )
-from contactlearn.segmentation.segmenter import _edge_of_run
+from contactlearn.segmentation.boundaries import _edge_of_run
 
 RATE = 25.0  # [Hz]
 NOISE = 0.001  # keypoint noise [m]
@@ -138,10 +140,10 @@ def test_free_then_one_sphere_arc(seed):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_free_then_line_on_plane(seed):
     t, poses, truth, reference = rake_demo(seed)
-    segmenter = GMMSegmenter().fit(t, poses, pose_kind="pose", keypoints=reference)
+    segmenter = ConstraintSegmenter().fit(PoseTrack(t, poses, "pose", reference))
     assert segmenter.n_modes_ == 2
     assert segmenter.constraint_types_ == ["free", "line_on_plane"]
-    assert np.mean(segmenter.labels_ == truth) >= 0.95
+    assert np.mean(segmenter.labels_[0] == truth) >= 0.95
 
 
 def test_observed_time_counts_each_gap_up_to_max_gap():
@@ -178,10 +180,10 @@ def test_auto_scores_every_count_and_picks_the_least():
 # --- the result's shape: contiguity and order ---------------------------------------------------
 
 
-@pytest.mark.parametrize("refine", [True, False])
-def test_labels_are_contiguous_and_in_time_order(refine):
+@pytest.mark.parametrize("method", ["constraint", "gmm"])
+def test_labels_are_contiguous_and_in_time_order(method):
     t, poses, _ = cable_demo(n_spheres=2, seed=4)
-    seg = segment(t, poses, n_modes=3, pose_kind="position", refine=refine)
+    seg = segment(t, poses, n_modes=3, pose_kind="position", method=method)
     steps = np.diff(seg.labels)
     assert seg.labels[0] == 0 and seg.labels[-1] == 2
     assert set(np.unique(steps)) <= {0, 1}
@@ -254,30 +256,59 @@ def test_contiguous_labels_rejects_too_many_modes():
 
 def test_projected_weights_are_the_time_marginal_responsibilities():
     t, poses, _ = cable_demo(n_spheres=1, seed=0)
-    segmenter = GMMSegmenter(n_modes=2, refine=False).fit(t, poses, pose_kind="position")
-    gmm = segmenter.gmm_
+    segmenter = GMMSegmenter(n_modes=2).fit(PoseTrack(t, poses, "position"))
+    gmm, order = segmenter.gmms_[0], segmenter.orders_[0]
     tau = (t - t.mean()) / t.std()  # the standardized time feature
     direct = gmm.weights_ * norm.pdf(tau[:, None], gmm.means_[:, 0], np.sqrt(gmm.covariances_[:, 0, 0]))
     direct /= direct.sum(axis=1, keepdims=True)
     np.testing.assert_allclose(projected_weights(gmm, tau), direct, atol=1e-9)
-    np.testing.assert_allclose(segmenter.weights_, direct[:, segmenter.order_], atol=1e-9)
-    assert np.all(np.diff(gmm.means_[segmenter.order_, 0]) > 0)  # modes in time order
+    np.testing.assert_allclose(segmenter.weights_[0], direct[:, order], atol=1e-9)
+    assert np.all(np.diff(gmm.means_[order, 0]) > 0)  # modes in time order
 
 
 def test_paper_method_is_seeded():
     t, poses, _ = cable_demo(n_spheres=2, seed=1)
-    a = segment(t, poses, n_modes=3, pose_kind="position", refine=False, random_state=7)
-    b = segment(t, poses, n_modes=3, pose_kind="position", refine=False, random_state=7)
+    a = segment(t, poses, n_modes=3, pose_kind="position", method="gmm", random_state=7)
+    b = segment(t, poses, n_modes=3, pose_kind="position", method="gmm", random_state=7)
     np.testing.assert_array_equal(a.labels, b.labels)
     np.testing.assert_array_equal(a.weights, b.weights)
 
 
-def test_estimator_contract():
-    segmenter = GMMSegmenter(n_modes=3, tolerance=0.002)
-    assert clone(segmenter).get_params()["tolerance"] == 0.002
+@pytest.mark.parametrize("cls", [ConstraintSegmenter, GMMSegmenter])
+def test_estimator_contract(cls):
+    """Settings in __init__ (keyword-only), cloned by scikit-learn, fit returns self, results
+    in attributes ending in _; without scikit-learn's base class (its import alone costs as
+    much as the GaussianMixture)."""
+    segmenter = cls(n_modes=3, max_modes=5)
+    copy = clone(segmenter)
+    assert copy is not segmenter and copy.get_params() == segmenter.get_params()
+    assert copy.set_params(max_modes=6).max_modes == 6 and segmenter.max_modes == 5
+    assert repr(segmenter) == f"{cls.__name__}(max_modes=5, n_modes=3)"
+    with pytest.raises(ValueError, match="unknown setting 'tolerance_mm'"):
+        segmenter.set_params(tolerance_mm=2)
     t, poses, _ = cable_demo(n_spheres=1, seed=2)
-    assert segmenter.fit(t, poses, pose_kind="position") is segmenter
-    assert segmenter.labels_.shape == (len(t),) and segmenter.n_modes_ == 3
+    assert segmenter.fit(PoseTrack(t, poses, "position")) is segmenter
+    assert segmenter.labels_[0].shape == (len(t),) and segmenter.n_modes_ == 3
+    assert not hasattr(cls(), "labels_")
+
+
+def test_the_default_method_does_not_import_scikit_learn():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from contactlearn.pipeline import fit_task; from contactlearn.synthetic "
+        "import cable_demo; fit_task([cable_demo(seed=0).demo]); assert 'sklearn' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_demonstrations_of_one_task_share_the_mode_count():
+    one, two = (cable_demo(n_spheres=2, seed=s) for s in (0, 1))
+    segmenter = ConstraintSegmenter().fit([PoseTrack(t, poses, "position") for t, poses, _ in (one, two)])
+    assert segmenter.n_modes_ == 3 and len(segmenter.labels_) == 2
+    for labels, (_, _, truth) in zip(segmenter.labels_, (one, two), strict=True):
+        assert np.mean(labels == truth) >= 0.94
 
 
 def test_motion_evidence_is_zero_at_rest_and_one_when_moving():
@@ -303,6 +334,12 @@ def test_bad_input_is_reported():
         segment(t, poses, pose_kind="euler")
     with pytest.raises(FitError, match="n_modes: expected 'auto' or a positive integer"):
         segment(t, poses, n_modes=0, pose_kind="position")
+    with pytest.raises(FitError, match="method: expected one of constraint, gmm, got 'hmm'"):
+        segment(t, poses, pose_kind="position", method="hmm")
+    with pytest.raises(FitError, match="penalty: expected a positive number"):
+        segment(t, poses, pose_kind="position", penalty=-1.0)
+    with pytest.raises(FitError, match="expected a PoseTrack or a non-empty sequence"):
+        ConstraintSegmenter().fit([])
     with pytest.raises(FitError, match="cannot hold"):
         segment(t[:15], poses[:15], n_modes=2, pose_kind="position")
     with pytest.raises(FitError, match=r"15 frames over 0.6 s cannot hold 1 mode\(s\) of at least"):

@@ -30,7 +30,6 @@ _LAZY = {
     "TaskModel": "model",
     "Mode": "model",
     "fit_task": "pipeline",
-    "learn_task": "pipeline",
     "segment": "segmentation",
     "ContactMonitor": "monitor",
     "AdmittanceController": "control",

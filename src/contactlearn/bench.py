@@ -65,12 +65,12 @@ def bench_fit(*, repeats: int = 5) -> Result:
     """3-mode fit of two cable-threading demos: in process, and as a whole ``contactlearn fit``,
     segmented by the GMM (``--modes 3``) and on the files' labels (``--use-labels``)."""
     from .demonstration import load_demo
-    from .pipeline import learn_task
+    from .pipeline import fit_task
 
     with tempfile.TemporaryDirectory() as tmp:
         paths = threading_demo_paths(Path(tmp))
         demos = [load_demo(p) for p in paths]
-        in_process = median_time(lambda: learn_task(demos, modes=3), repeats=repeats)
+        in_process = median_time(lambda: fit_task(demos, modes=3), repeats=repeats)
         command = [sys.executable, "-m", "contactlearn", "fit", *map(str, paths),
                    "-o", str(Path(tmp) / "model.json")]  # fmt: skip
 

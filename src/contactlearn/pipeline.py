@@ -1,15 +1,14 @@
 """From demonstrations to a task model: the glue between the stages, and nothing else.
 
-``poses_from_keypoints`` -> ``segment`` (each demo) -> modes matched by order and pooled ->
+``poses_from_keypoints`` -> ``segment_tracks`` (all demos together) -> modes matched by order and pooled ->
 ``select_constraint`` / ``fit_constraint`` per mode -> :class:`~contactlearn.model.TaskModel`.
 """
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +21,7 @@ from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .model import DEFAULT_MONITOR, Mode, TaskModel
+from .segmentation.methods import Method
 from .segments import Segmentation
 
 #: A mode needs at least this many frames (pooled over demos) to be fitted.
@@ -73,8 +73,13 @@ def fit_task(
     modes: int | Literal["auto"] = "auto",
     constraints: Sequence[str] | Literal["auto"] = "auto",
     known: Known | None = None,
-    **options: Any,
-) -> TaskModel:
+    method: Method = "constraint",
+    use_labels: bool = False,
+    max_deviation: float = 0.003,
+    force_threshold: float = DEFAULT_MONITOR["force_threshold"],
+    window: int = DEFAULT_MONITOR["window"],
+    random_state: int = 0,
+) -> TaskFit:
     """Learn a task model from demonstrations of one task.
 
     Parameters
@@ -82,41 +87,34 @@ def fit_task(
     demos : sequence of Demonstration
         Keypoints in the base frame [m]; all of one task, with the same keypoints.
     modes : int or "auto"
-        Number of contact modes (free space included), or chosen per demo automatically.
+        Number of contact modes (free space included), or chosen automatically (one count for
+        all the demonstrations, which are segmented together).
     constraints : "auto" or sequence of str
         Constraint type per mode in time order (e.g. ``["free", "radius", "radius"]``), or
         the best-fitting type per mode.
     known : mapping of int to mapping of str to array_like, optional
         Known geometry per mode index, e.g. ``{1: {"radius": 0.28}}`` [m].
-    **options
-        Passed to :func:`learn_task` (``use_labels``, ``max_deviation``, ``force_threshold``,
-        ``window``, ``random_state``).
+    method : "constraint" or "gmm"
+        Segmentation method (:mod:`contactlearn.segmentation`); ``"gmm"`` is the paper's.
+    use_labels : bool
+        Segment by the files' stored labels instead.
+    max_deviation : float [m]
+        Gates frames whose keypoints don't fit a rigid pose; also the model error the
+        segmentation and the constraint selection tolerate (the same trust in the tracking).
+    force_threshold : float [N], window : int [samples]
+        Stored for the online monitor.
+    random_state : int
+        Seed of the bootstrap (and of the GMM).
+
+    Returns
+    -------
+    TaskFit
+        ``.model`` is the :class:`~contactlearn.model.TaskModel`; the rest are the per-demo and
+        per-mode intermediate results (for figures and messages).
 
     Examples
     --------
-    >>> model = fit_task([demo], modes=2, constraints=["free", "radius"])  # doctest: +SKIP
-    """
-    return learn_task(demos, modes=modes, constraints=constraints, known=known, **options).model
-
-
-def learn_task(
-    demos: Sequence[Demonstration],
-    *,
-    modes: int | Literal["auto"] = "auto",
-    constraints: Sequence[str] | Literal["auto"] = "auto",
-    known: Known | None = None,
-    use_labels: bool = False,
-    max_deviation: float = 0.003,
-    force_threshold: float = DEFAULT_MONITOR["force_threshold"],
-    window: int = DEFAULT_MONITOR["window"],
-    random_state: int = 0,
-) -> TaskFit:
-    """:func:`fit_task`, returning the intermediate results too (for figures and messages).
-
-    ``use_labels`` segments by the files' stored labels instead of the GMM; ``max_deviation``
-    [m] gates frames whose keypoints don't fit a rigid pose and is the model error the
-    segmentation and the constraint selection tolerate (the same trust in the tracking);
-    ``force_threshold`` [N] and ``window`` [samples] are stored for the online monitor.
+    >>> model = fit_task([demo], modes=2, constraints=["free", "radius"]).model  # doctest: +SKIP
     """
     if not demos:
         msg = "fit: expected at least one demonstration"
@@ -126,7 +124,10 @@ def learn_task(
     known = dict(known or {})
     poses = _poses_in_one_object_frame(demos, max_deviation)
     pose_kind = poses[0].pose_kind
-    results = _segment_all(demos, poses, n_modes, use_labels, random_state, max_deviation)
+    if use_labels:
+        results = _segmented_by_labels(demos, poses)
+    else:
+        results = _segment_all(demos, poses, n_modes, method, random_state, max_deviation)
     count = results[0].segmentation.n_modes
     if types is not None and len(types) != count:
         given = f"{len(types)} type" + ("s" if len(types) > 1 else "")
@@ -209,40 +210,28 @@ def _segment_all(
     demos: Sequence[Demonstration],
     poses: Sequence[KeypointPoses],
     n_modes: int | Literal["auto"],
-    use_labels: bool,
+    method: Method,
     random_state: int,
     tolerance: float,
 ) -> list[DemoResult]:
-    def run(demo: Demonstration, kp: KeypointPoses, count: int | str) -> DemoResult:
-        t = demo.t[kp.kept]
-        if use_labels:
-            seg = _segmentation_from_labels(demo, kp)
-        else:
-            from .segmentation import segment  # scikit-learn: paid only when the GMM runs
+    """Segment the demonstrations together: one mode count, modes matched by order."""
+    from .segmentation import PoseTrack, segment_tracks
 
-            seg = segment(
-                t,
-                kp.poses,
-                n_modes=count,
-                pose_kind=kp.pose_kind,
-                keypoints=kp.reference,
-                random_state=random_state,
-                tolerance=tolerance,
-            )
-        return DemoResult(demo, kp, seg)
+    tracks = [PoseTrack(d.t[kp.kept], kp.poses, kp.pose_kind, kp.reference, d.source)
+              for d, kp in zip(demos, poses, strict=True)]  # fmt: skip
+    settings = {"random_state": random_state} if method == "gmm" else {"tolerance": tolerance}
+    segmentations = segment_tracks(tracks, method=method, n_modes=n_modes, **settings)
+    return [DemoResult(d, kp, seg) for d, kp, seg in zip(demos, poses, segmentations, strict=True)]
 
-    results = [run(d, kp, n_modes) for d, kp in zip(demos, poses, strict=True)]
+
+def _segmented_by_labels(demos: Sequence[Demonstration], poses: Sequence[KeypointPoses]) -> list[DemoResult]:
+    results = [DemoResult(d, kp, _segmentation_from_labels(d, kp))
+               for d, kp in zip(demos, poses, strict=True)]  # fmt: skip
     counts = [r.segmentation.n_modes for r in results]
     if len(set(counts)) > 1:
-        if use_labels:
-            listing = ", ".join(f"{r.demo.source}: {c}" for r, c in zip(results, counts, strict=True))
-            msg = f"--use-labels: the demonstrations' labels have different numbers of modes ({listing})"
-            raise FitError(msg)
-        # Modes are matched by order, so all demos need the same count: take the most common.
-        common = Counter(counts).most_common(1)[0][0]
-        results = [
-            r if c == common else run(r.demo, r.poses, common) for r, c in zip(results, counts, strict=True)
-        ]
+        listing = ", ".join(f"{r.demo.source}: {c}" for r, c in zip(results, counts, strict=True))
+        msg = f"--use-labels: the demonstrations' labels have different numbers of modes ({listing})"
+        raise FitError(msg)
     return results
 
 
@@ -310,13 +299,14 @@ def learn_segmentation(
     demo: Demonstration,
     *,
     modes: int | Literal["auto"] = "auto",
+    method: Method = "constraint",
     max_deviation: float = 0.003,
     random_state: int = 0,
 ) -> DemoResult:
     """Poses and segmentation of one demonstration (what ``contactlearn segment`` runs).
 
     ``max_deviation`` [m] gates frames whose keypoints don't fit a rigid pose and is the
-    model error the segmentation tolerates, as in :func:`learn_task`.
+    model error the segmentation tolerates, as in :func:`fit_task`.
     """
     kp = poses_from_keypoints(demo.keypoints, max_deviation=max_deviation, source=demo.source)
-    return _segment_all([demo], [kp], _mode_count(modes, None), False, random_state, max_deviation)[0]
+    return _segment_all([demo], [kp], _mode_count(modes, None), method, random_state, max_deviation)[0]

@@ -50,6 +50,7 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="draw the segmentation of each demo and each mode's fitted geometry into this folder",
     )
+    add_method(p)
     add_max_deviation(p)
     add_max_speed(p)
     p.add_argument(
@@ -71,16 +72,17 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
 
 def _run_fit(args: argparse.Namespace) -> None:
     from ..demonstration import load_demo
-    from ..pipeline import learn_task
+    from ..pipeline import fit_task
 
     output = output_file(args.output)
     plot_folder = None if args.plot is None else check_output_folder(args.plot, flag="--plot")
     demos = [load_demo(path, max_speed=args.max_speed) for path in args.demos]
-    fitted = learn_task(
+    fitted = fit_task(
         demos,
         modes=args.modes,
         constraints=args.constraints,
         known=known_params(args.known),
+        method=args.method,
         use_labels=args.use_labels,
         max_deviation=args.max_deviation / 1e3,
         force_threshold=args.force_threshold,
@@ -101,14 +103,23 @@ def _run_fit(args: argparse.Namespace) -> None:
     fitted.model.save(output)
 
 
+def add_method(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--method",
+        choices=("constraint", "gmm"),
+        default="constraint",
+        help="segmentation: 'constraint' (modes from constraint fits) or 'gmm' (the paper's "
+        "Gaussian mixture over time and pose)",
+    )
+
+
 def add_max_speed(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-speed",
         type=positive_number,
         default=MAX_SPEED,
         metavar="M/S",
-        help="drop frames a keypoint could only reach faster than this, as tracking glitches "
-        f"[m/s] (default {MAX_SPEED:g})",
+        help="drop frames a keypoint could only reach faster than this, as tracking glitches [m/s]",
     )
 
 
@@ -183,6 +194,7 @@ def add_segment(sub: argparse._SubParsersAction) -> None:
         help="draw the segmentation (a folder gets segmentation.png; a name without a figure "
         "suffix gets .png)",
     )
+    add_method(p)
     add_max_deviation(p)
     add_max_speed(p)
     p.set_defaults(run=_run_segment)
@@ -196,7 +208,8 @@ def _run_segment(args: argparse.Namespace) -> None:
     output = output_file(args.output)
     plot = plot_file(args.plot, default_name="segmentation.png")
     demo = load_demo(args.demo, max_speed=args.max_speed)
-    segmented = learn_segmentation(demo, modes=args.modes, max_deviation=args.max_deviation / 1e3)
+    segmented = learn_segmentation(demo, modes=args.modes, method=args.method,
+                                   max_deviation=args.max_deviation / 1e3)  # fmt: skip
     _report_drops(segmented)
     labels = segmented.labels_per_input_frame()
     rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(segmented.t_input, labels, strict=True))]

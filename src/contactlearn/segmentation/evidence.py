@@ -9,6 +9,7 @@ from numpy.typing import ArrayLike
 
 from ..constraints import Constraint, Params
 from ..constraints.base import on_object
+from ..keypoints import PoseKind
 from ..segments import Array, Labels, Mask
 
 
@@ -21,6 +22,7 @@ class Frames:
     keypoints: Array | None  # (K, 3) object frame [m]
     evidence: Array  # (N,) in [0, 1]: how much the object moves around each frame
     n_dof: int  # 3 for positions, 6 for poses
+    pose_kind: PoseKind
     tolerance: float  # [m]
     min_duration: float  # [s]
     min_frames: int

@@ -2,7 +2,7 @@
 closed-loop episodes (each controller variant) -> metrics.
 
 Each stage is a module of its own: the observer (:mod:`.observe`), the fit
-(:func:`contactlearn.pipeline.learn_task`), the run loop (:mod:`.loop`) with its perturbations
+(:func:`contactlearn.pipeline.fit_task`), the run loop (:mod:`.loop`) with its perturbations
 (:mod:`.perturbations`) and the task's settings (:mod:`.tasks`), the metrics (:mod:`.metrics`);
 this module only strings them together.
 """
@@ -92,7 +92,7 @@ def run_demo(
     -------
     DemoRun
     """
-    from ..pipeline import learn_task
+    from ..pipeline import fit_task
     from .robot import make_env
     from .scenes import CableSceneParams, RakeSceneParams
 
@@ -102,7 +102,7 @@ def run_demo(
     truth = env.true_constraints()
     observed = (observe or keypoint_observer())(env, seed)
     demonstration = observed.recording.to_demonstration(source=f"{task}_demo_seed{seed}.csv")
-    fit = learn_task(
+    fit = fit_task(
         [demonstration],
         modes="auto",
         constraints="auto",

@@ -1,0 +1,269 @@
+"""The constraint segmenter: mode counts, types and boundaries from constraint fits."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..constraints import CONSTRAINT_TYPES, Constraint, get_constraint
+from ..errors import FitError
+from ..segments import Array, Labels, Segmentation
+from .boundaries import BoundaryRules, place_boundaries
+from .changepoint import changepoint_labels
+from .evidence import Frames, best_fit, frame_costs, motion_evidence, plausible, refit
+from .labels import contiguous_labels
+from .settings import Settings
+from .track import PoseTrack, as_tracks, candidate_counts
+
+
+class ConstraintSegmenter(Settings):
+    """Segment demonstrations into contiguous contact modes by constraint fits.
+
+    Mode 0 is free space, every later mode follows one constraint; the method is in the
+    package docstring. Follows the scikit-learn estimator contract: settings in ``__init__``,
+    ``fit(X)`` returns self, results in attributes ending in ``_``.
+
+    Parameters
+    ----------
+    n_modes : int or "auto"
+        Number of modes M including free space, or ``"auto"`` to choose it in ``1 .. max_modes``.
+    max_modes : int
+        Largest M tried by ``"auto"``.
+    penalty : float
+        Scale of the cost an extra mode must save (1: ``min_duration`` of motion in a third of
+        the object's DOFs); the main setting of the mode count.
+    tolerance : float [m]
+        A constraint explains a frame when it misses it by less than this (rms over the
+        constraint's rows). 3 mm is three times the ~1 mm noise of the camera keypoints, and the
+        rigid-fit gate of the keypoints themselves.
+    min_duration : float [s]
+        Shortest mode, and the time of motion (in a third of the object's DOFs) an extra mode
+        must explain to be worth it (times ``penalty``).
+    min_motion : float [m]
+        The object *moves* at a frame when its points travel this far within ``motion_window``
+        around it (motion evidence 1; proportionally less below).
+    motion_window : float [s]
+        Time window of ``min_motion``.
+    min_explained : float
+        Least share of a constrained mode's motion its constraint must explain for the mode to
+        count as a contact.
+    min_frames : int
+        Fewest frames in a mode whatever the frame rate (a constraint fit needs them).
+    candidates : sequence of str or None
+        Constraint types a constrained mode may follow; default every type the pose kind
+        supports (``radius`` for positions; ``radius, point, line_on_plane, hinge`` for poses).
+    max_iter : int
+        Most fit / re-segment rounds of the per-frame refinement.
+    approach_time : float [s]
+        How long closing in on a contact takes (a cable pulled taut, a rake settling on the
+        table): the first ``approach_time`` of a contact stays out of the fit that decides
+        where it begins, and the end of the free-space motion may delay the start by at most
+        this much.
+    noise_factor : float
+        A frame holds a constraint when it lies within this many noise levels of it.
+    noise_floor : float [m]
+        Least such threshold; the largest is ``tolerance``.
+    break_time : float [s]
+        A contact starts (walking back in time) or ends only where frames stop holding its
+        constraint for this long; shorter lapses are vision glitches.
+    max_gap : float [s]
+        A constrained mode must be *seen* for ``min_duration``: a gap in the frames counts as
+        at most this much.
+
+    Attributes
+    ----------
+    labels_ : list of (N_d,) int
+        Mode of each frame of each demonstration, 0 .. M-1 in time order.
+    weights_ : list of (N_d, M) float
+        Mode of each frame as weights (0 or 1: this method gives no soft assignment).
+    n_modes_ : int
+        M, as chosen or given (the same for every demonstration).
+    scores_ : dict[int, float]
+        Model-selection score per candidate M, summed over the demonstrations (lower is
+        better; ``inf``: rejected).
+    constraint_types_ : list[str]
+        Type whose closed-form fit explained each mode best (``"free"`` for mode 0).
+    """
+
+    def __init__(
+        self,
+        *,
+        n_modes: int | Literal["auto"] = "auto",
+        max_modes: int = 4,
+        penalty: float = 1.0,
+        tolerance: float = 0.003,
+        min_duration: float = 2.5,
+        min_motion: float = 0.01,
+        motion_window: float = 0.5,
+        min_explained: float = 0.7,
+        min_frames: int = 10,
+        candidates: tuple[str, ...] | None = None,
+        max_iter: int = 10,
+        approach_time: float = 1.0,
+        noise_factor: float = 3.0,
+        noise_floor: float = 0.001,
+        break_time: float = 0.2,
+        max_gap: float = 0.5,
+    ) -> None:
+        self.n_modes = n_modes
+        self.max_modes = max_modes
+        self.penalty = penalty
+        self.tolerance = tolerance
+        self.min_duration = min_duration
+        self.min_motion = min_motion
+        self.motion_window = motion_window
+        self.min_explained = min_explained
+        self.min_frames = min_frames
+        self.candidates = candidates
+        self.max_iter = max_iter
+        self.approach_time = approach_time
+        self.noise_factor = noise_factor
+        self.noise_floor = noise_floor
+        self.break_time = break_time
+        self.max_gap = max_gap
+
+    def fit(self, X: PoseTrack | Sequence[PoseTrack], y: None = None) -> ConstraintSegmenter:
+        """Segment the demonstrations of one task: one mode count for all of them.
+
+        Parameters
+        ----------
+        X : PoseTrack or sequence of PoseTrack
+        y : ignored
+
+        Returns
+        -------
+        self
+        """
+        self._check_settings()
+        tracks = as_tracks(X)
+        frames = [self._frames(track) for track in tracks]
+        results = [self._candidates(f, track) for f, track in zip(frames, tracks, strict=True)]
+        counts = sorted(set.intersection(*(set(r) for r in results)))
+        if not counts:
+            msg = "segment: the demonstrations hold no common number of modes"
+            raise FitError(msg)
+        self.scores_ = {m: float(sum(r[m].score for r in results)) for m in counts}
+        self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
+        best = [r[self.n_modes_] for r in results]
+        rules = BoundaryRules(self.approach_time, self.noise_factor, self.noise_floor, self.break_time,
+                              self.min_motion)  # fmt: skip
+        self.labels_ = [place_boundaries(b.labels, b.types, f, rules)
+                        for b, f in zip(best, frames, strict=True)]  # fmt: skip
+        per_mode = zip(*(b.types for b in best), strict=True)
+        self.constraint_types_ = [Counter(types).most_common(1)[0][0] for types in per_mode]
+        self.weights_ = [np.eye(self.n_modes_)[labels] for labels in self.labels_]
+        return self
+
+    def fit_predict(self, X: PoseTrack | Sequence[PoseTrack], y: None = None) -> list[Labels]:
+        """:meth:`fit`, returning ``labels_``."""
+        return self.fit(X).labels_
+
+    def segmentations(self) -> list[Segmentation]:
+        """The fitted result as one :class:`Segmentation` per demonstration."""
+        return [Segmentation(labels, weights, self.n_modes_, dict(self.scores_))
+                for labels, weights in zip(self.labels_, self.weights_, strict=True)]  # fmt: skip
+
+    # --- stages -------------------------------------------------------------------------------
+
+    def _check_settings(self) -> None:
+        if not (isinstance(self.penalty, (int, float)) and 0 < self.penalty < np.inf):
+            msg = f"segment: penalty: expected a positive number, got {self.penalty!r}"
+            raise FitError(msg)
+
+    def _frames(self, track: PoseTrack) -> Frames:
+        return Frames(
+            t=track.t,
+            poses=track.poses,
+            keypoints=track.keypoints,
+            evidence=motion_evidence(
+                track.t,
+                track.poses,
+                keypoints=track.keypoints,
+                window=self.motion_window,
+                scale=self.min_motion,
+            ),  # fmt: skip
+            n_dof=track.n_dof,
+            pose_kind=track.pose_kind,
+            tolerance=self.tolerance,
+            min_duration=self.min_duration,
+            min_frames=self.min_frames,
+            max_gap=self.max_gap,
+        )
+
+    def _candidates(self, frames: Frames, track: PoseTrack) -> dict[int, _Result]:
+        """The best segmentation of one demonstration for every candidate count, scored."""
+        counts = candidate_counts(self.n_modes, self.max_modes, len(track.t), self.min_frames)
+        coarse, cell = changepoint_labels(
+            frames.t, frames.poses, frames.evidence, max_modes=max(counts), pose_kind=track.pose_kind,
+            keypoints=frames.keypoints, tolerance=self.tolerance, min_duration=self.min_duration,
+            min_frames=self.min_frames,
+        )  # fmt: skip
+        fitting = [m for m in counts if m in coarse]
+        if not fitting:
+            t = frames.t
+            msg = (f"segment: poses: {len(t)} frames over {t[-1] - t[0]:.1f} s cannot hold "
+                   f"{counts[0]} mode(s) of at least {self.min_duration} s each")  # fmt: skip
+            raise FitError(msg)
+        types = self._candidate_types(track)
+        return {m: self._refine(coarse[m], frames, types, cell) for m in fitting}
+
+    def _candidate_types(self, track: PoseTrack) -> list[type[Constraint]]:
+        if self.candidates is not None:
+            return [get_constraint(name) for name in self.candidates]
+        return [cls for cls in CONSTRAINT_TYPES.values()
+                if cls.n_rows and (track.pose_kind == "pose" or not cls.uses_orientation)]  # fmt: skip
+
+    def _refine(self, labels: Labels, frames: Frames, candidates: list[type[Constraint]],
+                cell: int) -> _Result:  # fmt: skip
+        """Per-frame refinement of a coarse segmentation, each boundary within one grid cell.
+
+        Each mode takes the candidate type that describes its motion best; then its robust fit
+        and the exact dynamic program alternate. A refit starts from the frames the previous fit
+        explained, so that a mode grows along its constraint instead of drifting to a
+        compromise with its neighbours.
+        """
+        n_modes = int(labels.max()) + 1
+        reachable = _near_modes(labels, cell)
+        fits = [best_fit(candidates, labels == m, frames) for m in range(1, n_modes)]
+        cost = frame_costs(fits, frames)
+        for _ in range(self.max_iter):
+            new_labels = contiguous_labels(np.where(reachable, cost, np.inf), self.min_frames, t=frames.t,
+                                           min_duration=self.min_duration)  # fmt: skip
+            if np.array_equal(new_labels, labels):
+                break
+            labels = new_labels
+            fits = [refit(fit, labels == m, frames) for m, fit in enumerate(fits, 1)]
+            cost = frame_costs(fits, frames)
+        per_mode = self.penalty * mode_penalty(self.min_duration, frames.t, frames.n_dof)
+        score = cost[np.arange(len(labels)), labels].sum() + (n_modes - 1) * per_mode
+        if not plausible(fits, labels, frames, self.min_explained):
+            score = np.inf
+        return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits])
+
+
+@dataclass(frozen=True)
+class _Result:
+    score: float
+    labels: Labels
+    types: list[str]
+
+
+def mode_penalty(min_duration: float, t: Array, n_dof: int) -> float:
+    """Cost [DOF x frames] an extra mode must save: ``min_duration`` of motion in a third of the
+    object's DOFs (one for positions, two for poses; a frame's cost counts undescribed DOFs, so
+    a pose frame carries twice a position frame's)."""
+    return min_duration / float(np.median(np.diff(t))) * n_dof / 3.0
+
+
+def _near_modes(labels: Labels, cell: int) -> np.ndarray:
+    """(N, M): which modes a frame may take when boundaries move at most ``cell`` frames."""
+    n_modes = int(labels.max()) + 1
+    reachable = np.zeros((len(labels), n_modes), dtype=bool)
+    for mode in range(n_modes):
+        index = np.flatnonzero(labels == mode)
+        reachable[max(0, index[0] - cell) : index[-1] + 1 + cell, mode] = True
+    return reachable
