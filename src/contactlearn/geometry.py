@@ -63,6 +63,9 @@ def check_poses(T: ArrayLike, *, name: str = "poses", tol: float = 1e-5) -> Arra
         msg = f"{name}: expected homogeneous transforms with shape (N, 4, 4), got {array.shape}"
         raise ValueError(msg)
     _check_rotations(array[:, :3, :3], name, tol)
+    if not np.allclose(array[:, 3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=tol):
+        msg = f"{name}: expected last rows [0, 0, 0, 1]"
+        raise ValueError(msg)
     return array
 
 

@@ -8,7 +8,6 @@ file and the field.
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,9 +16,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import checks
 from .constraints import CONSTRAINT_TYPES, Constraint
+from .constraints.base import check_params
 from .errors import ModelFormatError
 from .fileio import write_text_atomic
+from .geometry import check_poses
 from .keypoints import PoseKind
 
 FORMAT = "contactlearn.task"
@@ -27,6 +29,19 @@ VERSION = 1
 
 #: The paper's online settings for the cable task, used when a model states none.
 DEFAULT_MONITOR = {"force_threshold": 6.0, "window": 8}
+#: The monitor settings a model may state, with their checks (:mod:`contactlearn.checks`).
+MONITOR_SETTINGS = {"force_threshold": checks.positive, "window": checks.positive_int}
+#: Fit diagnostics a model may state, with what each must be; others are kept as they are.
+FIT_FIELDS = {
+    "n_frames": ("count", True),
+    "rms": ("length", True),
+    "max": ("length", True),
+    "converged": ("bool", True),
+    "determined": ("bool", False),
+    "solver": ("str", False),
+    "advice": ("str", False),
+    "iterations": ("count", False),
+}
 
 
 @dataclass(frozen=True)
@@ -85,20 +100,18 @@ class TaskModel:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the model as JSON, atomically (temp file in the same folder, then rename)."""
-        write_text_atomic(Path(path), json.dumps(self.to_dict(), indent=1) + "\n")
+        """Write the model as JSON, atomically (:mod:`contactlearn.fileio`).
+
+        What is written is checked as :meth:`load` checks it, so a model that saves also loads.
+        """
+        data = self.to_dict()
+        TaskModel.from_dict(data, source=f"{path} (to be written)")
+        write_text_atomic(Path(path), json.dumps(data, indent=1, allow_nan=False) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TaskModel:
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as error:
-            msg = f"{path}: cannot read model file ({error.strerror})"
-            raise ModelFormatError(msg) from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            msg = f"{path}: not a JSON task model ({error})"
-            raise ModelFormatError(msg) from None
+        data = read_json(path, ModelFormatError, what="JSON task model")
         return cls.from_dict(data, source=str(path))
 
     @classmethod
@@ -109,24 +122,31 @@ class TaskModel:
         if data.get("format") != FORMAT:
             reader.fail("format", f"expected {FORMAT!r}, got {data.get('format')!r}")
         version = data.get("version")
-        if not isinstance(version, int) or version < 1:
-            reader.fail("version", f"expected a positive integer, got {version!r}")
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            reader.fail("version", f"expected a positive integer, got {checks.short(version)}")
         if version > VERSION:
-            reader.fail("version", f"{version} is newer than this contactlearn reads ({VERSION})")
+            reader.fail(
+                "version", f"{checks.short(version)} is newer than this contactlearn reads ({VERSION})"
+            )
         pose_kind = data.get("pose_kind")
         if pose_kind not in ("position", "pose"):
             reader.fail("pose_kind", f"expected 'position' or 'pose', got {pose_kind!r}")
         monitor = {**DEFAULT_MONITOR, **reader.mapping(data, "monitor", required=False)}
         for key, value in monitor.items():
-            reader.number(value, f"monitor.{key}")
+            if key not in MONITOR_SETTINGS:
+                reader.fail(
+                    f"monitor.{key}", f"unknown setting: expected one of {', '.join(MONITOR_SETTINGS)}"
+                )
+            monitor[key] = reader.checked(MONITOR_SETTINGS[key], value, f"monitor.{key}")
         modes = reader.list(data, "modes")
         if not modes:
             reader.fail("modes", "expected at least one mode")
-        return cls(
-            modes=tuple(_mode_from_dict(m, reader, f"modes[{i}]") for i, m in enumerate(modes)),
-            pose_kind=pose_kind,
-            monitor=monitor,
-        )
+        modes = tuple(_mode_from_dict(m, reader, f"modes[{i}]") for i, m in enumerate(modes))
+        names = [mode.name for mode in modes]
+        for index, name in enumerate(names):
+            if name in names[:index]:
+                reader.fail(f"modes[{index}].name", f"{name!r} is the name of an earlier mode too")
+        return cls(modes=modes, pose_kind=pose_kind, monitor=monitor)
 
 
 def _mode_to_dict(mode: Mode) -> dict[str, Any]:
@@ -167,16 +187,84 @@ def _mode_from_dict(data: Any, reader: _Reader, where: str) -> Mode:
         reader.fail(f"{where}.constraint.type", f"expected one of {known}, got {kind!r}")
     cls = CONSTRAINT_TYPES[kind]
     raw = reader.mapping(constraint, "params", where=f"{where}.constraint")
-    params = {
+    for key in raw:
+        if key not in {p.name for p in cls.params}:
+            reader.fail(f"{where}.constraint.params.{key}", f"a '{kind}' constraint has no such parameter")
+    arrays = {
         p.name: reader.array(raw.get(p.name), f"{where}.constraint.params.{p.name}", (p.size,))
         for p in cls.params
     }
-    params = {k: (v.reshape(()) if v.size == 1 else v) for k, v in params.items()}
-    fit = reader.mapping(data, "fit", where=where)
+    try:
+        params = check_params(cls, arrays)
+    except ValueError as error:
+        field_name, _, what = str(error).partition(": ")
+        reader.fail(f"{where}.constraint.params.{field_name}", what)
+    fit = _fit_from_dict(reader.mapping(data, "fit", where=where), cls, reader, f"{where}.fit")
     trajectory = reader.mapping(data, "trajectory", where=where)
     t = reader.array(trajectory.get("t"), f"{where}.trajectory.t", (-1,))
+    if len(t) and np.any(np.diff(t) < 0):
+        reader.fail(f"{where}.trajectory.t", "expected times in increasing order")
     poses = reader.array(trajectory.get("poses"), f"{where}.trajectory.poses", (len(t), 4, 4))
+    try:
+        poses = check_poses(poses, name="poses", tol=1e-6)
+    except ValueError as error:
+        reader.fail(f"{where}.trajectory.poses", str(error).partition(": ")[2])
     return Mode(name, kind, params, fit, t, poses)
+
+
+def _fit_from_dict(fit: dict[str, Any], cls: type[Constraint], reader: _Reader, where: str) -> dict[str, Any]:
+    out = dict(fit)
+    for key, (kind, required) in FIT_FIELDS.items():
+        if key not in fit:
+            if required:
+                reader.fail(f"{where}.{key}", "missing")
+            continue
+        value = fit[key]
+        if kind == "bool" and not isinstance(value, bool):
+            reader.fail(f"{where}.{key}", f"expected true or false, got {checks.short(value)}")
+        elif kind == "str" and not isinstance(value, str):
+            reader.fail(f"{where}.{key}", f"expected a string, got {checks.short(value)}")
+        elif kind == "count":
+            out[key] = reader.checked(checks.count, value, f"{where}.{key}")
+        elif kind == "length":
+            out[key] = reader.checked(checks.non_negative, value, f"{where}.{key}")
+    covariance = reader.mapping(fit, "covariance", where=where, required=False)
+    sizes = {p.name: p.size for p in cls.params}
+    for key, value in covariance.items():
+        if key not in sizes:
+            reader.fail(f"{where}.covariance.{key}", f"a '{cls.type}' constraint has no such parameter")
+        matrix = reader.array(value, f"{where}.covariance.{key}", (sizes[key], sizes[key]))
+        if not np.allclose(matrix, matrix.T, rtol=1e-6, atol=0.0) or np.any(np.diag(matrix) < 0):
+            reader.fail(f"{where}.covariance.{key}", "expected a symmetric matrix with a diagonal >= 0")
+    return out
+
+
+def read_json(path: Path, error: type[Exception], *, what: str) -> Any:
+    """The JSON value in ``path``; ``error`` with one line naming the file if it can't be had.
+
+    Refused: an unreadable file, bad UTF-8 or JSON, nesting deeper than Python's recursion
+    limit, integers of more digits than Python reads. NaN, ``1e400`` (inf) and integers like
+    ``10**400`` are left to the field checks, which name the field.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as problem:
+        msg = f"{path}: cannot read {what} ({problem.strerror})"
+        raise error(msg) from None
+    except UnicodeDecodeError as problem:
+        msg = f"{path}: not a {what} (not UTF-8 text: {problem.reason} at byte {problem.start})"
+        raise error(msg) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as problem:
+        msg = f"{path}: not a {what} ({problem})"
+        raise error(msg) from None
+    except RecursionError:
+        msg = f"{path}: not a {what} (nested too deeply)"
+        raise error(msg) from None
+    except ValueError as problem:  # an integer of more digits than Python reads
+        msg = f"{path}: not a {what} ({problem})"
+        raise error(msg) from None
 
 
 @dataclass(frozen=True)
@@ -207,18 +295,20 @@ class _Reader:
             self.fail(key, "expected a list")
         return data[key]
 
-    def number(self, value: Any, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            self.fail(where, f"expected a finite number, got {value!r}")
-        return float(value)
+    def checked(self, check: Any, value: Any, where: str) -> Any:
+        """``check(where, value)`` from :mod:`contactlearn.checks`, its ValueError as this file's."""
+        try:
+            return check(where, value)
+        except ValueError as error:
+            self.fail(where, str(error).partition(": ")[2])
 
     def array(self, value: Any, where: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
         if value is None:
             self.fail(where, "missing")
         try:
-            array = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            self.fail(where, "expected numbers")
+            array = checks.real_array(value)
+        except ValueError as error:
+            self.fail(where, str(error))
         if shape == (1,) and array.shape == ():
             array = array.reshape(1)
         matches = array.ndim == len(shape) and all(

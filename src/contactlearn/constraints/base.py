@@ -16,6 +16,7 @@ Jacobians with respect to a spatial twist or to the paper's xyz+Euler vector, pa
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 from typing import ClassVar, Literal
@@ -44,6 +45,8 @@ class Param:
     size: int
     frame: Frame
     unit_norm: bool = False
+    #: A length that must be > 0 (a radius).
+    positive: bool = False
 
 
 class Constraint(ABC):
@@ -58,6 +61,8 @@ class Constraint(ABC):
     dof_removed: ClassVar[int] = 0
     #: Parameters that can slide without changing h (a gauge freedom) and that :meth:`gauge` pins.
     gauge_params: ClassVar[tuple[str, ...]] = ()
+    #: Pairs of points that must differ (two points of one line or axis).
+    distinct_pairs: ClassVar[tuple[tuple[str, str], ...]] = ()
 
     @staticmethod
     @abstractmethod
@@ -171,6 +176,46 @@ class Constraint(ABC):
         """Jacobian (n_rows, 6) at one pose (4, 4) object in base; see :meth:`jacobian_function`."""
         columns = pose_columns(np.asarray(pose)[None])[:, 0]
         return np.asarray(cls.jacobian_function(kind)(cls.flatten(params), columns)).reshape(cls.n_rows, 6)
+
+
+#: How far from 1 a stored unit vector's norm may be (rounding), and how close two points of one
+#: line may come [m], before the parameters are refused as impossible.
+UNIT_NORM_TOLERANCE = 1e-6
+MIN_POINT_SEPARATION = 1e-6
+
+
+def check_params(cls: type[Constraint], params: Mapping[str, ArrayLike]) -> Params:
+    """``params`` of type ``cls`` as float arrays, if geometrically possible; else ValueError.
+
+    Each parameter must have its size and be finite; a unit direction a norm of 1 (within
+    :data:`UNIT_NORM_TOLERANCE`; it is renormalized), a radius > 0, the two points of a line or
+    axis apart. The error starts with the parameter's name.
+    """
+    out: Params = {}
+    for param in cls.params:
+        if param.name not in params:
+            msg = f"{param.name}: missing"
+            raise ValueError(msg)
+        value = np.asarray(params[param.name], dtype=np.float64)
+        if value.size != param.size or not np.all(np.isfinite(value)):
+            msg = f"{param.name}: expected {param.size} finite number(s), got {value.tolist()!r}"
+            raise ValueError(msg)
+        value = value.reshape(()) if param.size == 1 else value.reshape(param.size)
+        if param.unit_norm:
+            norm = float(np.linalg.norm(value))
+            if abs(norm - 1.0) > UNIT_NORM_TOLERANCE:
+                msg = f"{param.name}: expected a unit vector, got norm {norm:.6g}"
+                raise ValueError(msg)
+            value = value / norm
+        if param.positive and not value > 0:
+            msg = f"{param.name}: expected a length > 0, got {float(value)!r}"
+            raise ValueError(msg)
+        out[param.name] = value
+    for a, b in cls.distinct_pairs:
+        if np.linalg.norm(out[a] - out[b]) < MIN_POINT_SEPARATION:
+            msg = f"{a}, {b}: expected two distinct points, got {out[a].tolist()} for both"
+            raise ValueError(msg)
+    return out
 
 
 def pose_columns(poses: ArrayLike) -> Array:

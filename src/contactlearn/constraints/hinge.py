@@ -26,6 +26,7 @@ class Hinge(Constraint):
     n_rows = 6
     dof_removed = 5
     gauge_params = ("p0", "p1", "c0", "c1")  # sliding moves the c with the p
+    distinct_pairs = (("p0", "p1"), ("c0", "c1"))
 
     @staticmethod
     def h(theta, R, p):

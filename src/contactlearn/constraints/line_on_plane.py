@@ -26,6 +26,7 @@ class LineOnPlane(Constraint):
     n_rows = 2
     dof_removed = 2
     gauge_params = ("p0", "p1")
+    distinct_pairs = (("p0", "p1"),)
 
     @staticmethod
     def h(theta, R, p):

@@ -15,7 +15,7 @@ class Radius(Constraint):
     """
 
     type = "radius"
-    params = (Param("center", 3, "base"), Param("radius", 1, "scalar"))
+    params = (Param("center", 3, "base"), Param("radius", 1, "scalar", positive=True))
     n_rows = 1
     uses_orientation = False
     dof_removed = 1
