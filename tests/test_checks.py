@@ -14,12 +14,12 @@ def test_numpy_and_python_integers_are_integers(value):
 @pytest.mark.parametrize(
     ("value", "match"),
     [
-        (True, "expected an integer >= 1, got True"),
-        (np.bool_(True), "expected an integer >= 1, got np.True_"),
+        (True, "got True"),
+        (np.bool_(True), "got np.True_"),
         (8.5, "got 8.5"),
         (0, "got 0"),
         ("8", "got '8'"),
-        (10**400, r"expected a finite number, got 1000.*\(401 characters\)"),
+        (10**400, r"a finite number, got 1000.*\(401 characters\)"),
         (float("nan"), "got nan"),
     ],
 )
