@@ -245,6 +245,20 @@ BAD_CAMERAS = [
     ({"fx": -1.0}, "field 'fx': expected a positive focal length"),
     ({"cy": None}, "field 'cy': expected a finite principal point"),
     ({"T_camera_in_base": [[1, 0], [0, 1]]}, "field 'T_camera_in_base': expected a homogeneous"),
+    ({"version": True}, "field 'version': expected an integer 1..2, got True"),
+    ({"fx": 10**400}, "field 'fx': expected a positive focal length [px], got 1000"),
+    ({"fx": "500"}, "field 'fx': expected a positive focal length [px], got '500'"),
+    ({"width": 640.5}, "field 'width': expected a positive integer [px], got 640.5"),
+    (
+        {"T_camera_in_base": np.diag([1.0, 1.0, -1.0, 1.0]).tolist()},
+        "field 'T_camera_in_base': expected a rotation",
+    ),
+    (
+        {"T_camera_in_base": np.eye(4).astype(str).tolist()},
+        "field 'T_camera_in_base': expected real numbers, got text",
+    ),
+    ({"distortion": ["0.1", "0", "0", "0"]}, "field 'distortion': expected 4, 5, 8, 12 or 14 finite"),
+    ({"T_camera_in_TCP": np.eye(4).tolist()}, "field 'T_camera_in_TCP': unknown (expected some of"),
 ]
 
 
@@ -258,6 +272,14 @@ def test_bad_camera_file_is_one_line_error_naming_the_field(tmp_path, capsys, ch
     err = capsys.readouterr().err.strip()
     assert code == 1 and err.startswith(f"error: {camera_file}: ") and match in err
     assert "\n" not in err and not out.exists()
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000, '{"fx": ' + "1" * 5000 + "}"], ids=["deep", "long integer"])
+def test_unreadable_camera_json_is_one_line(tmp_path, text):
+    path = tmp_path / "c.json"
+    path.write_text(text)
+    with pytest.raises(CameraFormatError, match=r"c.json: not a camera JSON file \("):
+        PinholeCamera.load(path)
 
 
 def _npz(tmp_path, **arrays):

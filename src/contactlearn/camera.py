@@ -27,7 +27,6 @@ optional; a camera on a moving wrist gets its pose per frame from the keypoints 
 from __future__ import annotations
 
 import json
-import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -37,8 +36,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import checks
 from .errors import CameraFormatError, ContactLearnError
-from .fileio import write_text_atomic
+from .fileio import read_json, write_text_atomic
 from .geometry import check_pose
 
 Array = NDArray[np.float64]
@@ -47,6 +47,11 @@ FORMAT = "contactlearn.camera"
 VERSION = 2
 #: How many coefficients an OpenCV distortion vector may have.
 DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
+#: The fields a camera file may have.
+FIELDS = frozenset(
+    {"format", "version", "fx", "fy", "cx", "cy", "width", "height", "distortion", "T_camera_in_base",
+     "T_camera_in_tcp"}
+)  # fmt: skip
 #: Undistortion iterates OpenCV's inverse of the distortion to this change [normalized units]
 #: (1e-12 of the focal length: far below a pixel), or 100 times (OpenCV's default stops at 5).
 _UNDISTORT_CRITERIA = (3, 100, 1e-12)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS
@@ -80,27 +85,24 @@ class PinholeCamera:
     distortion: Array | None = None
 
     def __post_init__(self) -> None:
-        for name in ("fx", "fy"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and 0.0 < value < math.inf):
-                msg = f"camera: field '{name}': expected a positive focal length [px], got {value!r}"
-                raise CameraFormatError(msg)
-        for name in ("cx", "cy"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)):
-                msg = f"camera: field '{name}': expected a finite principal point [px], got {value!r}"
-                raise CameraFormatError(msg)
+        for name, check, what in (
+            ("fx", checks.positive, "a positive focal length [px]"),
+            ("fy", checks.positive, "a positive focal length [px]"),
+            ("cx", checks.finite, "a finite principal point [px]"),
+            ("cy", checks.finite, "a finite principal point [px]"),
+        ):
+            object.__setattr__(self, name, _checked(check, name, getattr(self, name), what))
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not (isinstance(value, int) and value > 0)):
-                msg = f"camera: field '{name}': expected a positive integer [px], got {value!r}"
-                raise CameraFormatError(msg)
+            if getattr(self, name) is not None:
+                size = _checked(checks.positive_int, name, getattr(self, name), "a positive integer [px]")
+                object.__setattr__(self, name, size)
         for name in ("T_camera_in_base", "T_camera_in_tcp"):
             if getattr(self, name) is not None:
                 try:
-                    pose = check_pose(getattr(self, name), name=f"camera: field '{name}'")
-                except (TypeError, ValueError) as error:
-                    raise CameraFormatError(str(error)) from None
+                    pose = check_pose(checks.real_array(getattr(self, name)), name=name)
+                except ValueError as error:
+                    msg = f"camera: field '{name}': {str(error).removeprefix(name + ': ')}"
+                    raise CameraFormatError(msg) from None
                 object.__setattr__(self, name, pose)
         if self.distortion is not None:
             object.__setattr__(self, "distortion", _check_distortion(self.distortion))
@@ -211,11 +213,7 @@ class PinholeCamera:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PinholeCamera:
         """Read a camera file; a wrong format, a newer version or a bad field names the field."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, UnicodeDecodeError, ValueError) as error:
-            msg = f"{path}: cannot read a camera JSON file ({error})"
-            raise CameraFormatError(msg) from None
+        data = read_json(path, CameraFormatError, what="camera JSON file")
         try:
             return cls.from_dict(data)
         except CameraFormatError as error:
@@ -229,8 +227,12 @@ class PinholeCamera:
             msg = f"camera: field 'format': expected {FORMAT!r}, got {found!r}"
             raise CameraFormatError(msg)
         version = data.get("version")
-        if not isinstance(version, int) or not 1 <= version <= VERSION:
-            msg = f"camera: field 'version': expected an integer 1..{VERSION}, got {version!r}"
+        if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= VERSION:
+            msg = f"camera: field 'version': expected an integer 1..{VERSION}, got {checks.short(version)}"
+            raise CameraFormatError(msg)
+        unknown = sorted(set(data) - FIELDS)
+        if unknown:
+            msg = f"camera: field '{unknown[0]}': unknown (expected some of {', '.join(sorted(FIELDS))})"
             raise CameraFormatError(msg)
         missing = [key for key in ("fx", "fy", "cx", "cy") if key not in data]
         if missing:
@@ -254,10 +256,18 @@ def import_cv2(purpose: str):
     return cv2
 
 
+def _checked(check: Any, name: str, value: Any, what: str) -> Any:
+    try:
+        return check(name, value)
+    except ValueError:
+        msg = f"camera: field '{name}': expected {what}, got {checks.short(value)}"
+        raise CameraFormatError(msg) from None
+
+
 def _check_distortion(value: Any) -> Array:
     try:
-        coefficients = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+        coefficients = checks.real_array(value)
+    except ValueError:
         coefficients = np.full(1, np.nan)
     if (
         coefficients.ndim != 1
@@ -266,7 +276,7 @@ def _check_distortion(value: Any) -> Array:
     ):
         lengths = ", ".join(map(str, DISTORTION_LENGTHS[:-1])) + f" or {DISTORTION_LENGTHS[-1]}"
         msg = (f"camera: field 'distortion': expected {lengths} finite OpenCV coefficients "
-               f"(k1, k2, p1, p2[, k3...]), got {value!r}")  # fmt: skip
+               f"(k1, k2, p1, p2[, k3...]), got {checks.short(value)}")  # fmt: skip
         raise CameraFormatError(msg)
     return coefficients
 

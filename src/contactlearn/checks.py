@@ -41,6 +41,11 @@ def non_negative(name: str, value: float) -> float:
     return _real(name, value, "a number >= 0", lambda x: x >= 0)
 
 
+def finite(name: str, value: float) -> float:
+    """``value`` as a float if it is a finite number."""
+    return _real(name, value, "a finite number", lambda x: True)
+
+
 def positive_int(name: str, value: int) -> int:
     """``value`` as an int if it is a whole number >= 1 (``8.0`` is; ``8.5`` is not)."""
     return int(_real(name, value, "an integer >= 1", lambda x: x >= 1 and (math.isinf(x) or x == int(x))))

@@ -1,4 +1,5 @@
-"""Writing files so that a reader never sees half of one, nor half of a set of them.
+"""Writing files so that a reader never sees half of one, nor half of a set of them; reading
+JSON files so that any problem is one line.
 
 Every file contactlearn writes goes through :func:`atomic_output` (or :func:`write_text_atomic`):
 the content is written to a hidden temp file beside the target, then renamed onto it. Inside an
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import contextvars
 import errno
+import json
 import os
 import re
 import secrets
@@ -27,6 +29,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from .errors import OutputError
 
@@ -150,6 +153,35 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` to ``path`` through :func:`atomic_output`."""
     with atomic_output(path) as temp:
         temp.write_text(text)
+
+
+def read_json(path: str | os.PathLike[str], error: type[Exception], *, what: str) -> Any:
+    """The JSON value in ``path``; ``error`` with one line naming the file if it can't be had.
+
+    Refused: an unreadable file, bad UTF-8 or JSON, nesting deeper than Python's recursion
+    limit, integers of more digits than Python reads. NaN, ``1e400`` (inf) and integers like
+    ``10**400`` are left to the field checks, which name the field.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as problem:
+        msg = f"{path}: cannot read {what} ({problem.strerror})"
+        raise error(msg) from None
+    except UnicodeDecodeError as problem:
+        msg = f"{path}: not a {what} (not UTF-8 text: {problem.reason} at byte {problem.start})"
+        raise error(msg) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as problem:
+        msg = f"{path}: not a {what} ({problem})"
+        raise error(msg) from None
+    except RecursionError:
+        msg = f"{path}: not a {what} (nested too deeply)"
+        raise error(msg) from None
+    except ValueError as problem:  # an integer of more digits than Python reads
+        msg = f"{path}: not a {what} ({problem})"
+        raise error(msg) from None
 
 
 def check_output_path(path: str | os.PathLike[str], *, flag: str | None = None) -> Path:

@@ -20,7 +20,7 @@ from . import checks
 from .constraints import CONSTRAINT_TYPES, Constraint
 from .constraints.base import check_params
 from .errors import ModelFormatError
-from .fileio import write_text_atomic
+from .fileio import read_json, write_text_atomic
 from .geometry import check_poses
 from .keypoints import PoseKind
 
@@ -237,34 +237,6 @@ def _fit_from_dict(fit: dict[str, Any], cls: type[Constraint], reader: _Reader, 
         if not np.allclose(matrix, matrix.T, rtol=1e-6, atol=0.0) or np.any(np.diag(matrix) < 0):
             reader.fail(f"{where}.covariance.{key}", "expected a symmetric matrix with a diagonal >= 0")
     return out
-
-
-def read_json(path: Path, error: type[Exception], *, what: str) -> Any:
-    """The JSON value in ``path``; ``error`` with one line naming the file if it can't be had.
-
-    Refused: an unreadable file, bad UTF-8 or JSON, nesting deeper than Python's recursion
-    limit, integers of more digits than Python reads. NaN, ``1e400`` (inf) and integers like
-    ``10**400`` are left to the field checks, which name the field.
-    """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as problem:
-        msg = f"{path}: cannot read {what} ({problem.strerror})"
-        raise error(msg) from None
-    except UnicodeDecodeError as problem:
-        msg = f"{path}: not a {what} (not UTF-8 text: {problem.reason} at byte {problem.start})"
-        raise error(msg) from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as problem:
-        msg = f"{path}: not a {what} ({problem})"
-        raise error(msg) from None
-    except RecursionError:
-        msg = f"{path}: not a {what} (nested too deeply)"
-        raise error(msg) from None
-    except ValueError as problem:  # an integer of more digits than Python reads
-        msg = f"{path}: not a {what} ({problem})"
-        raise error(msg) from None
 
 
 @dataclass(frozen=True)
