@@ -367,7 +367,7 @@ def test_object_to_tcp_key_errors(transforms_file: Path, suffix: str, match: str
             r"\(4, 4\), got \(3, 3\)",
         ),
         (json.dumps((2 * np.eye(4)).tolist()), r"bad\.json: expected a rotation block"),
-        ("{", r"bad\.json: cannot read an object-to-TCP JSON file"),
+        ("{", r"bad\.json: not an object-to-TCP JSON file"),
     ],
 )
 def test_object_to_tcp_bad_content(tmp_path: Path, content: str, match: str) -> None:

@@ -23,7 +23,6 @@ Frames and times
 
 from __future__ import annotations
 
-import json
 import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
@@ -34,13 +33,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation, Slerp
 
+from . import checks
 from .errors import BagFormatError, ContactLearnError
-from .fileio import write_text_atomic
+from .fileio import read_json, write_text_atomic
 from .geometry import (
     check_pose,
     invert_pose,
@@ -146,7 +146,7 @@ def read_wrench_recording(
         tf_topics = _present(reader, path, [tf_topic, tf_static_topic])
         tf_conns = _connections(reader, path, tf_topics, TF_TYPE)
         stamps, wrench, wrench_frame = _read_wrenches(reader, wrench_conns, path, wrench_topic)
-        tf = _TfTree.from_messages(_deserialized(reader, tf_conns), static_topic=tf_static_topic)
+        tf = _TfTree.from_messages(_deserialized(reader, tf_conns, path), static_topic=tf_static_topic)
     T_tcp, inside = tf.lookup(base_frame, tcp_frame, stamps, where=path)
     stamps, wrench, T_tcp = stamps[inside], wrench[inside], T_tcp[inside]
     if len(stamps) == 0:
@@ -197,25 +197,25 @@ def load_object_to_tcp(spec: str | Path) -> Array:
         Unreadable file, missing key (the message lists the keys), or not a valid transform.
     """
     path, key = _split_spec(str(spec))
-    try:
-        content = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as error:
-        msg = f"{path}: cannot read an object-to-TCP JSON file ({error})"
-        raise ContactLearnError(msg) from None
+    content = read_json(path, ContactLearnError, what="an object-to-TCP JSON file")
     name = f"{path}:{key}" if key is not None else path
     if isinstance(content, dict):
         if key not in content:
             wanted = "a key (FILE.json:KEY)" if key is None else f"key {key!r}"
-            msg = f"{path}: expected {wanted}, the file has keys {sorted(content)}"
+            keys = sorted(content)
+            listing = ", ".join(map(repr, keys[:20]))
+            listing += f", ... ({len(keys)} keys)" if len(keys) > 20 else ""
+            msg = f"{path}: expected {wanted}, the file has keys [{listing}]"
             raise ContactLearnError(msg)
         content = content[key]
     elif key is not None:
         msg = f"{path}: key {key!r} given, but the file holds a single transform, not a dict"
         raise ContactLearnError(msg)
     try:
-        return check_pose(content, name=name)
-    except (ValueError, TypeError) as error:
-        raise ContactLearnError(str(error)) from None
+        return check_pose(checks.real_array(content), name=name)
+    except ValueError as error:
+        msg = f"{name}: {str(error).removeprefix(name + ': ')}"
+        raise ContactLearnError(msg) from None
 
 
 # --- opening and topics ----------------------------------------------------------------------
@@ -229,13 +229,21 @@ def _open_bag(path: Path) -> Iterator[AnyReader]:
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
-    except (AnyReaderError, OSError, ValueError) as error:
-        msg = f"{path}: cannot read as a ROS 1 or ROS 2 bag ({error})"
+    except Exception as error:  # rosbags raises what its parsers meet in a damaged file
+        msg = f"{path}: cannot read as a ROS 1 or ROS 2 bag ({_reason(error)})"
         raise BagFormatError(msg) from None
     try:
         yield reader
     finally:
-        reader.close()
+        try:
+            reader.close()
+        except Exception:  # closing a damaged bag must not hide why reading it failed
+            pass
+
+
+def _reason(error: Exception) -> str:
+    text = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
 
 
 def _topic_listing(reader: AnyReader) -> str:
@@ -260,10 +268,27 @@ def _connections(reader: AnyReader, path: Path, topics: Sequence[str], msgtype: 
     return [conn for conn in reader.connections if conn.topic in topics]
 
 
-def _deserialized(reader: AnyReader, connections: Sequence[Connection]) -> Iterable[tuple[str, int, Any]]:
-    """(topic, receive time [ns], message) of the connections, in receive order."""
-    for conn, log_time, raw in reader.messages(connections=connections):
-        yield conn.topic, log_time, reader.deserialize(raw, conn.msgtype)
+def _deserialized(
+    reader: AnyReader, connections: Sequence[Connection], path: Path
+) -> Iterable[tuple[str, int, Any]]:
+    """(topic, receive time [ns], message) of the connections, in receive order.
+
+    A damaged body (the index intact) is a BagFormatError: rosbags meets it as any of
+    ReaderError, AssertionError, KeyError, struct or sqlite errors, so all are caught here,
+    around the library's calls only.
+    """
+    messages = reader.messages(connections=connections)
+    while True:
+        try:
+            item = next(messages, None)
+            if item is None:
+                return
+            conn, log_time, raw = item
+            message = reader.deserialize(raw, conn.msgtype)
+        except Exception as error:
+            msg = f"{path}: damaged bag: cannot read its messages ({_reason(error)})"
+            raise BagFormatError(msg) from None
+        yield conn.topic, log_time, message
 
 
 def _stamp_ns(header: Any, log_time: int) -> int:
@@ -279,7 +304,7 @@ def _read_wrenches(
     reader: AnyReader, connections: Sequence[Connection], path: Path, topic: str
 ) -> tuple[NDArray[np.int64], Array, str]:
     stamps, rows, frames = [], [], []
-    for _, log_time, msg in _deserialized(reader, connections):
+    for _, log_time, msg in _deserialized(reader, connections, path):
         f, tau = msg.wrench.force, msg.wrench.torque
         stamps.append(_stamp_ns(msg.header, log_time))
         rows.append((f.x, f.y, f.z, tau.x, tau.y, tau.z))
@@ -344,15 +369,25 @@ class _TfTree:
     def from_messages(cls, messages: Iterable[tuple[str, int, Any]], *, static_topic: str) -> _TfTree:
         """Links from (topic, receive time [ns], TFMessage); those on ``static_topic`` constant."""
         samples: dict[tuple[str, str], list[tuple[int, tuple[float, ...], tuple[float, ...]]]]
-        samples, static = {}, set()
+        samples, static, bad = {}, set(), {}
         for topic, log_time, msg in messages:
             for tr in msg.transforms:
                 key = (_frame(tr.header.frame_id), _frame(tr.child_frame_id))
                 p, q = tr.transform.translation, tr.transform.rotation
+                translation, quat = (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)
+                norm = float(np.linalg.norm(quat))
+                if not (np.all(np.isfinite(translation)) and np.isfinite(norm) and norm > 1e-6):
+                    bad[key] = bad.get(key, 0) + 1
+                    continue
                 stamp = _stamp_ns(tr.header, log_time)
-                samples.setdefault(key, []).append((stamp, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)))
+                samples.setdefault(key, []).append((stamp, translation, quat))
                 if topic == static_topic:
                     static.add(key)
+        for (parent, child), count in bad.items():
+            msg = (
+                f"dropped {count} tf samples {parent} -> {child}: zero or non-finite rotation or translation"
+            )
+            warnings.warn(msg, stacklevel=3)
         return cls({key: _make_link(rows, key in static) for key, rows in samples.items()})
 
     def chain(self, parent: str, child: str) -> list[tuple[str, str]] | None:

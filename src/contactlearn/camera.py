@@ -213,7 +213,7 @@ class PinholeCamera:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PinholeCamera:
         """Read a camera file; a wrong format, a newer version or a bad field names the field."""
-        data = read_json(path, CameraFormatError, what="camera JSON file")
+        data = read_json(path, CameraFormatError, what="a camera JSON file")
         try:
             return cls.from_dict(data)
         except CameraFormatError as error:

@@ -169,18 +169,18 @@ def read_json(path: str | os.PathLike[str], error: type[Exception], *, what: str
         msg = f"{path}: cannot read {what} ({problem.strerror})"
         raise error(msg) from None
     except UnicodeDecodeError as problem:
-        msg = f"{path}: not a {what} (not UTF-8 text: {problem.reason} at byte {problem.start})"
+        msg = f"{path}: not {what} (not UTF-8 text: {problem.reason} at byte {problem.start})"
         raise error(msg) from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as problem:
-        msg = f"{path}: not a {what} ({problem})"
+        msg = f"{path}: not {what} ({problem})"
         raise error(msg) from None
     except RecursionError:
-        msg = f"{path}: not a {what} (nested too deeply)"
+        msg = f"{path}: not {what} (nested too deeply)"
         raise error(msg) from None
     except ValueError as problem:  # an integer of more digits than Python reads
-        msg = f"{path}: not a {what} ({problem})"
+        msg = f"{path}: not {what} ({problem})"
         raise error(msg) from None
 
 

@@ -111,7 +111,7 @@ class TaskModel:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TaskModel:
         path = Path(path)
-        data = read_json(path, ModelFormatError, what="JSON task model")
+        data = read_json(path, ModelFormatError, what="a JSON task model")
         return cls.from_dict(data, source=str(path))
 
     @classmethod
