@@ -25,3 +25,7 @@ class FitError(ContactLearnError):
 
 class BagFormatError(ContactLearnError):
     """A recording lacks the topics or frames asked for, or cannot be read."""
+
+
+class CalibrationError(ContactLearnError):
+    """Camera calibration cannot proceed: a bad board spec, no board found, mismatched inputs."""

@@ -1,0 +1,306 @@
+"""The whole calibration: board views (+ robot poses) -> camera with intrinsics, distortion and
+hand-eye, with the checks a user needs and the uncertainty of the result."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from ..camera import PinholeCamera
+from ..errors import CalibrationError
+from ..geometry import check_poses
+from .board import Board, Detection
+from .hand_eye import MIN_POSES, HandEye, HandEyeMethod, calibrate_hand_eye, rotation_spread
+from .intrinsics import MIN_VIEWS, DistortionModel, Intrinsics, calibrate_intrinsics, obliquity
+
+Array = NDArray[np.float64]
+
+#: Views seen more obliquely than this are dropped: the squares are foreshortened to half their
+#: width and less, and the corners blur along the tilt.
+MAX_OBLIQUITY = np.radians(60.0)
+#: Poses that turn less than this about their second principal axis leave the hand-eye's
+#: translation along the first axis to the position noise amplified by 1 / angle / sqrt(N):
+#: ~10x for 15 poses (0.3 mm of noise -> ~1 mm of error).
+MIN_ROTATION_SPREAD = np.radians(5.0)
+#: Fewer views than this get a warning (OpenCV's calibration guide asks for at least 10).
+ADVISED_VIEWS = 10
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Standard deviations of the result over bootstrap resamples of the views.
+
+    Attributes
+    ----------
+    n_samples : int
+        Resamples that gave a result.
+    intrinsics : dict[str, float]
+        Standard deviation of fx, fy, cx, cy [px] and of each distortion coefficient.
+    rotation : (3,) [rad] or None
+        Of the hand-eye rotation, about the TCP axes.
+    translation : (3,) [m] or None
+        Of the hand-eye translation, along the TCP axes.
+    """
+
+    n_samples: int
+    intrinsics: dict[str, float]
+    rotation: Array | None = None
+    translation: Array | None = None
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The result of :func:`calibrate_camera`.
+
+    Attributes
+    ----------
+    camera : PinholeCamera
+        Intrinsics, distortion, image size and (with robot poses) ``T_camera_in_tcp``.
+    board : Board
+    names : tuple[str, ...]
+        The N images, as named in messages.
+    detections : tuple[Detection | None, ...]
+        The corners found per image (None: board not found).
+    rejected : dict[str, str]
+        Image name -> why it was not used.
+    used : (N,) bool
+    intrinsics : Intrinsics
+        OpenCV's result on the used views (``rms`` [px], ``view_rms``, ``T_board_in_camera``, ``std``).
+    obliquity : (N,) [rad]
+        How obliquely each view saw the board; NaN where the board was not found.
+    T_tcp_in_base : (N, 4, 4) or None
+        The robot poses given.
+    hand_eye : HandEye or None
+    rotation_spread : (3,) [rad] or None
+        :func:`~.hand_eye.rotation_spread` of the used views' TCP poses.
+    uncertainty : Uncertainty or None
+    warnings : tuple[str, ...]
+        What the user should know (too few views, poses too alike in rotation, ...).
+    """
+
+    camera: PinholeCamera
+    board: Board
+    names: tuple[str, ...]
+    detections: tuple[Detection | None, ...]
+    rejected: dict[str, str]
+    used: NDArray[np.bool_]
+    intrinsics: Intrinsics
+    obliquity: Array
+    T_tcp_in_base: Array | None = None
+    hand_eye: HandEye | None = None
+    rotation_spread: Array | None = None
+    uncertainty: Uncertainty | None = None
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def view_rms(self) -> Array:
+        """(N,) [px] reprojection error per image; NaN for images not used."""
+        out = np.full(len(self.names), np.nan)
+        out[self.used] = self.intrinsics.view_rms
+        return out
+
+
+def find_boards(
+    images: Sequence[ArrayLike], board: Board, *, names: Sequence[str] | None = None
+) -> tuple[list[Detection | None], tuple[int, int]]:
+    """The board's corners in each image (None where it is not found), and the image size.
+
+    Parameters
+    ----------
+    images : N images (H, W) grey or (H, W, 3) RGB, uint8, all of one size
+    names : the images' names in messages (default ``image 0``, ...)
+
+    Returns
+    -------
+    detections, (width, height) [px]
+    """
+    names = _names(names, len(images))
+    return [board.detect(image) for image in images], _image_size(images, names)
+
+
+def calibrate_camera(
+    detections: Sequence[Detection | None],
+    board: Board,
+    image_size: tuple[int, int],
+    *,
+    T_tcp_in_base: ArrayLike | None = None,
+    names: Sequence[str] | None = None,
+    method: HandEyeMethod = "daniilidis",
+    distortion: DistortionModel = "plumb_bob",
+    max_obliquity: float = MAX_OBLIQUITY,
+    bootstrap: int = 100,
+    random_state: int = 0,
+) -> Calibration:
+    """Calibrate a camera from views of a board, and a wrist camera's hand-eye from robot poses.
+
+    Parameters
+    ----------
+    detections : the board's corners in each of N images (:func:`find_boards`), None where not found
+    board : the board they show
+    image_size : (width, height) [px]
+    T_tcp_in_base : (N, 4, 4) TCP pose in the base frame [m] at each image, optional
+    names : the images' names in messages (default ``image 0``, ...)
+    method : OpenCV's hand-eye method
+    distortion : the lens model (see :func:`~.intrinsics.calibrate_intrinsics`)
+    max_obliquity : [rad] views that see the board more obliquely are rejected
+    bootstrap : resamples of the views for the uncertainty (0: none)
+    random_state : seeds the resampling
+
+    Raises
+    ------
+    CalibrationError
+        Mismatched image and pose counts, a symmetric checkerboard with robot poses, too few
+        views where the board is found.
+    """
+    names = _names(names, len(detections))
+    poses = _checked_poses(T_tcp_in_base, len(detections))
+    if poses is not None and board.symmetric:
+        msg = (f"calibration: a {board} looks the same turned by 180 degrees, so its corners can be "
+               "numbered from either end and the hand-eye fails; use one with an even and an odd "
+               "count of squares (e.g. 10x7) or a ChArUco board")  # fmt: skip
+        raise CalibrationError(msg)
+    detections = tuple(detections)
+    used, tilt, rejected, intrinsics = _square_enough_views(
+        detections, board, image_size, names, distortion, max_obliquity
+    )
+    notes = []
+    if used.sum() < ADVISED_VIEWS:
+        notes.append(f"only {used.sum()} usable views; at least {ADVISED_VIEWS} are advised")
+    result = Calibration(intrinsics.camera, board, names, detections, rejected, used, intrinsics, tilt)
+    if poses is not None:
+        result = _with_hand_eye(result, poses, method, notes)
+    if bootstrap > 0:
+        result = replace(result, uncertainty=_bootstrap(result, method, distortion, bootstrap, random_state))
+    for note in notes:
+        warnings.warn(f"calibration: {note}", stacklevel=2)
+    return replace(result, warnings=tuple(notes))
+
+
+def _square_enough_views(detections, board, size, names, distortion, max_obliquity):
+    """Which views to use, how obliquely each saw the board, why the others were rejected, and
+    the intrinsics from the used ones."""
+    rejected = {name: "board not found" for name, d in zip(names, detections, strict=True) if d is None}
+    found = np.array([d is not None for d in detections])
+    if not found.any():
+        msg = (f"calibration: no {board} found in any of the {len(names)} images (is the board spec "
+               "right? count squares, not inner corners)")  # fmt: skip
+        raise CalibrationError(msg)
+    _enough(found, names, "the board is found")
+    first = calibrate_intrinsics([d for d in detections if d is not None], board, size, distortion=distortion)
+    tilt = np.full(len(names), np.nan)
+    tilt[found] = obliquity(first.T_board_in_camera, board)
+    used = found & ~(tilt > max_obliquity)
+    limit = np.degrees(max_obliquity)
+    for i in np.flatnonzero(found & ~used):
+        rejected[names[i]] = f"board seen {np.degrees(tilt[i]):.0f} degrees obliquely (at most {limit:.0f})"
+    if used.sum() == found.sum():
+        return used, tilt, rejected, first
+    _enough(used, names, f"the board is seen within {limit:.0f} degrees of square-on")
+    kept = [detections[i] for i in np.flatnonzero(used)]
+    return used, tilt, rejected, calibrate_intrinsics(kept, board, size, distortion=distortion)
+
+
+def _with_hand_eye(result: Calibration, poses: Array, method: HandEyeMethod, notes: list[str]) -> Calibration:
+    used_poses = poses[result.used]
+    spread = rotation_spread(used_poses)
+    degenerate = spread[1] < MIN_ROTATION_SPREAD
+    advice = (
+        f"the robot poses turn {np.degrees(spread[0]):.1f} degrees (RMS) about one axis but only "
+        f"{np.degrees(spread[1]):.2f} about any other: rotations about parallel axes leave the "
+        "hand-eye undetermined; turn the wrist about a second axis "
+        f"(> {np.degrees(MIN_ROTATION_SPREAD):.0f} degrees)"
+    )
+    try:
+        hand_eye = calibrate_hand_eye(used_poses, result.intrinsics.T_board_in_camera, method=method)
+    except CalibrationError as error:
+        if degenerate:
+            raise CalibrationError(f"calibration: {advice}") from None
+        raise error from None
+    if degenerate:
+        notes.append(advice)
+    camera = replace(result.camera, T_camera_in_tcp=hand_eye.T_camera_in_tcp)
+    return replace(result, camera=camera, T_tcp_in_base=poses, hand_eye=hand_eye, rotation_spread=spread)
+
+
+def _bootstrap(result: Calibration, method: HandEyeMethod, distortion: DistortionModel, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    views = [result.detections[i] for i in np.flatnonzero(result.used)]
+    poses = None if result.T_tcp_in_base is None else result.T_tcp_in_base[result.used]
+    size = (result.camera.width, result.camera.height)
+    intrinsics, rotations, translations = [], [], []
+    for _ in range(n):
+        pick = np.sort(rng.integers(0, len(views), len(views)))
+        if len(np.unique(pick)) < max(MIN_VIEWS, MIN_POSES):
+            continue
+        try:
+            sample = calibrate_intrinsics([views[i] for i in pick], result.board, size, distortion=distortion)
+            if poses is not None:
+                X = calibrate_hand_eye(poses[pick], sample.T_board_in_camera, method=method).T_camera_in_tcp
+        except CalibrationError:
+            continue
+        intrinsics.append(_intrinsic_vector(sample.camera))
+        if poses is not None:
+            error = X[:3, :3] @ result.camera.T_camera_in_tcp[:3, :3].T
+            rotations.append(Rotation.from_matrix(error).as_rotvec())
+            translations.append(X[:3, 3])
+    spread = (
+        dict(zip(result.intrinsics.std, np.std(intrinsics, axis=0).tolist(), strict=True))
+        if intrinsics
+        else {}
+    )
+    if poses is None or not rotations:
+        return Uncertainty(len(intrinsics), spread)
+    return Uncertainty(len(intrinsics), spread, np.std(rotations, axis=0), np.std(translations, axis=0))
+
+
+def _intrinsic_vector(camera: PinholeCamera) -> Array:
+    distortion = np.zeros(0) if camera.distortion is None else camera.distortion
+    return np.concatenate([[camera.fx, camera.fy, camera.cx, camera.cy], distortion])
+
+
+def _names(names: Sequence[str] | None, n: int) -> tuple[str, ...]:
+    if n == 0:
+        msg = "calibration: no images"
+        raise CalibrationError(msg)
+    if names is None:
+        return tuple(f"image {i}" for i in range(n))
+    if len(names) != n:
+        msg = f"calibration: {n} images but {len(names)} names"
+        raise CalibrationError(msg)
+    return tuple(names)
+
+
+def _image_size(images: Sequence[ArrayLike], names: tuple[str, ...]) -> tuple[int, int]:
+    shapes = [np.shape(image)[:2] for image in images]
+    for name, shape in zip(names, shapes, strict=True):
+        if shape != shapes[0]:
+            msg = (f"calibration: {name}: image of {shape[1]}x{shape[0]} px, expected "
+                   f"{shapes[0][1]}x{shapes[0][0]} as {names[0]}")  # fmt: skip
+            raise CalibrationError(msg)
+    return int(shapes[0][1]), int(shapes[0][0])
+
+
+def _checked_poses(T_tcp_in_base: ArrayLike | None, n: int) -> Array | None:
+    if T_tcp_in_base is None:
+        return None
+    poses = np.asarray(T_tcp_in_base, dtype=np.float64)
+    if poses.ndim != 3 or len(poses) != n:
+        count = len(poses) if poses.ndim == 3 else f"an array of shape {poses.shape} for"
+        msg = f"calibration: {n} images but {count} TCP poses; expected one (4, 4) pose per image"
+        raise CalibrationError(msg)
+    try:
+        return check_poses(poses, name="calibration: TCP poses")
+    except ValueError as error:
+        raise CalibrationError(str(error)) from None
+
+
+def _enough(mask: NDArray[np.bool_], names: tuple[str, ...], where: str) -> None:
+    if mask.sum() < MIN_VIEWS:
+        msg = (f"calibration: {where} in only {mask.sum()} of the {len(names)} images; expected at "
+               f"least {MIN_VIEWS}")  # fmt: skip
+        raise CalibrationError(msg)
