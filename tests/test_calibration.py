@@ -124,9 +124,7 @@ def test_rotation_spread_of_turns_about_two_axes():
 
 
 def test_obliquity_is_the_angle_between_the_line_of_sight_and_the_normal():
-    tilted = pose_from_rotation_translation(
-        Rotation.from_euler("y", 50.0, degrees=True).as_matrix(), [0.0, 0.0, 0.5]
-    )
+    tilted = _pose("y", 50.0, [0.0, 0.0, 0.5])
     tilted[:3, 3] -= tilted[:3, :3] @ CHECKERBOARD.corners.mean(axis=0)  # its centre on the optical axis
     assert np.isclose(np.degrees(obliquity(tilted[None], CHECKERBOARD)[0]), 50.0)
 
@@ -157,16 +155,12 @@ def test_detection_in_pictures_finds_the_corners_where_the_camera_projects_them(
     pinhole = PinholeCamera(600.0, 602.0, 321.3, 238.7, 640, 480)
     for board in (CHECKERBOARD, CHARUCO):
         for angles in ([15.0, -10.0, 5.0], [-20.0, 25.0, 185.0]):  # the second upside down
-            T = pose_from_rotation_translation(
-                Rotation.from_euler("xyz", angles, degrees=True).as_matrix(), [0, 0, 0]
-            )
+            T = _pose("xyz", angles, [0.0, 0.0, 0.0])
             T[:3, 3] = [0.01, -0.02, 0.45] - T[:3, :3] @ board.corners.mean(axis=0)
             found = board.detect(board_picture(board, pinhole, T))
             truth, _ = pinhole.project(transform_points(T, board.corners[found.ids]))
-            assert len(found.ids) >= 0.9 * len(board.corners)
-            assert (
-                np.median(np.linalg.norm(found.pixels - truth, axis=1)) < 0.15
-            )  # numbered alike both ways up
+            error = np.linalg.norm(found.pixels - truth, axis=1)  # corners numbered alike both ways up
+            assert len(found.ids) >= 0.9 * len(board.corners) and np.median(error) < 0.15
 
 
 def test_a_checkerboard_alike_both_ways_up_is_refused_for_the_hand_eye():
