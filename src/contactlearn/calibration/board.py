@@ -100,6 +100,14 @@ class Board:
         then its corners may be numbered from either end, and its frame can flip between views."""
         return self.kind == "checkerboard" and (self.columns + self.rows) % 2 == 0
 
+    def check_numbering(self) -> None:
+        """Raise unless the board numbers its corners the same from every side (for a hand-eye)."""
+        if self.symmetric:
+            msg = (f"board: a {self} looks the same turned by 180 degrees, so its corners can be "
+                   "numbered from either end and the hand-eye fails; use one with an even and an odd "
+                   "count of squares (e.g. 10x7) or a ChArUco board")  # fmt: skip
+            raise CalibrationError(msg)
+
     def detect(self, image: ArrayLike) -> Detection | None:
         """Find the board's corners in an image, to sub-pixel accuracy.
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -19,6 +20,9 @@ from .hand_eye import MIN_POSES, HandEye, HandEyeMethod, calibrate_hand_eye, rot
 from .intrinsics import MIN_VIEWS, DistortionModel, Intrinsics, calibrate_intrinsics, obliquity
 
 Array = NDArray[np.float64]
+
+REPORT_FORMAT = "contactlearn.calibration"
+REPORT_VERSION = 1
 
 #: Views seen more obliquely than this are dropped: the squares are foreshortened to half their
 #: width and less, and the corners blur along the tilt.
@@ -100,9 +104,54 @@ class Calibration:
     @property
     def view_rms(self) -> Array:
         """(N,) [px] reprojection error per image; NaN for images not used."""
-        out = np.full(len(self.names), np.nan)
-        out[self.used] = self.intrinsics.view_rms
+        return self._per_image(self.intrinsics.view_rms)
+
+    def _per_image(self, values: Array) -> Array:
+        out = np.full((len(self.names), *np.shape(values)[1:]), np.nan)
+        out[self.used] = values
         return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The calibration report (versioned JSON): what was used, errors, uncertainty, warnings."""
+        report: dict[str, Any] = {
+            "format": REPORT_FORMAT,
+            "version": REPORT_VERSION,
+            "board": asdict(self.board),
+            "rms_px": self.intrinsics.rms,
+            "intrinsics_std": self.intrinsics.std,
+            "images": self._image_rows(),
+            "warnings": list(self.warnings),
+        }
+        if self.hand_eye is not None:
+            report["hand_eye"] = {
+                "method": self.hand_eye.method,
+                "T_camera_in_tcp": self.hand_eye.T_camera_in_tcp.tolist(),
+                "T_board_in_base": self.hand_eye.T_board_in_base.tolist(),
+                "rotation_spread_deg": np.degrees(self.rotation_spread).tolist(),
+            }
+        if self.uncertainty is not None:
+            u = self.uncertainty
+            report["bootstrap"] = {"n_samples": u.n_samples, "intrinsics_std": u.intrinsics}
+            if u.rotation is not None:
+                report["bootstrap"]["rotation_std_deg"] = np.degrees(u.rotation).tolist()
+                report["bootstrap"]["translation_std_mm"] = (u.translation * 1e3).tolist()
+        return report
+
+    def _image_rows(self) -> list[dict[str, Any]]:
+        rows = []
+        residual_mm = residual_deg = np.full(len(self.names), np.nan)
+        if self.hand_eye is not None:
+            residual_mm = self._per_image(self.hand_eye.translation_residual * 1e3)
+            residual_deg = self._per_image(np.degrees(self.hand_eye.rotation_residual))
+        for i, name in enumerate(self.names):
+            row: dict[str, Any] = {"name": name, "used": bool(self.used[i])}
+            if name in self.rejected:
+                row["rejected"] = self.rejected[name]
+            values = {"rms_px": self.view_rms[i], "obliquity_deg": np.degrees(self.obliquity[i]),
+                      "board_residual_mm": residual_mm[i], "board_residual_deg": residual_deg[i]}  # fmt: skip
+            row |= {key: float(value) for key, value in values.items() if np.isfinite(value)}
+            rows.append(row)
+        return rows
 
 
 def find_boards(
@@ -159,11 +208,8 @@ def calibrate_camera(
     """
     names = _names(names, len(detections))
     poses = _checked_poses(T_tcp_in_base, len(detections))
-    if poses is not None and board.symmetric:
-        msg = (f"calibration: a {board} looks the same turned by 180 degrees, so its corners can be "
-               "numbered from either end and the hand-eye fails; use one with an even and an odd "
-               "count of squares (e.g. 10x7) or a ChArUco board")  # fmt: skip
-        raise CalibrationError(msg)
+    if poses is not None:
+        board.check_numbering()
     detections = tuple(detections)
     used, tilt, rejected, intrinsics = _square_enough_views(
         detections, board, image_size, names, distortion, max_obliquity

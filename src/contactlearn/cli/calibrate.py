@@ -1,0 +1,202 @@
+"""``contactlearn calibrate``: a camera's intrinsics and distortion, and a wrist camera's hand-eye,
+from images of a board (and the robot's TCP pose at each)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import warnings
+
+import numpy as np
+
+from ..errors import ContactLearnError
+from ._common import count, positive_number, result, say, warn
+
+_METHODS = ("daniilidis", "tsai", "park", "horaud", "andreff")
+_DISTORTIONS = ("plumb_bob", "rational_polynomial", "none")
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "calibrate", help="calibrate a camera and a wrist camera's hand-eye from images of a board"
+    )
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="images of the board (PNG, JPEG, ...)")
+    board = p.add_argument_group("the board")
+    board.add_argument(
+        "--board", choices=("checkerboard", "charuco"), default="checkerboard", help="(default checkerboard)"
+    )
+    board.add_argument(
+        "--squares",
+        required=True,
+        type=_squares,
+        metavar="COLSxROWS",
+        help="squares across x down, e.g. 10x7 (squares, not inner corners)",
+    )
+    board.add_argument(
+        "--square-size", required=True, type=positive_number, metavar="MM", help="side of a square [mm]"
+    )
+    board.add_argument(
+        "--marker-size", type=positive_number, metavar="MM", help="side of a ChArUco marker [mm]"
+    )
+    board.add_argument(
+        "--dictionary",
+        default="DICT_5X5_100",
+        help="ArUco dictionary of a ChArUco board (default DICT_5X5_100)",
+    )
+    board.add_argument("--legacy-charuco", action="store_true", help="a ChArUco board drawn by OpenCV < 4.6")
+    p.add_argument(
+        "--tcp-poses",
+        metavar="POSES.csv|npz",
+        help="the robot's TCP pose in the base frame at each image (CSV columns [image,]T00..T33, or NPZ "
+        "array T_tcp_in_base): then the hand-eye T_camera_in_tcp is calibrated too",
+    )
+    p.add_argument(
+        "--method",
+        choices=_METHODS,
+        default="daniilidis",
+        help="OpenCV's hand-eye method (default daniilidis)",
+    )
+    p.add_argument(
+        "--distortion",
+        choices=_DISTORTIONS,
+        default="plumb_bob",
+        help="lens model: k1 k2 p1 p2 k3 (plumb_bob, the default), 8 coefficients (wide angle), or none",
+    )
+    p.add_argument(
+        "--max-obliquity",
+        type=positive_number,
+        default=60.0,
+        metavar="DEG",
+        help="images that see the board more obliquely are not used [deg] (default 60)",
+    )
+    p.add_argument(
+        "--bootstrap",
+        type=count,
+        default=100,
+        metavar="N",
+        help="resamples of the images for the uncertainty, 0 for none (default 100)",
+    )
+    p.add_argument("--seed", type=count, default=0, help="seeds the bootstrap (default 0)")
+    p.add_argument("-o", "--output", required=True, metavar="CAMERA.json", help="the camera file to write")
+    p.add_argument("--report", metavar="REPORT.json", help="also write the calibration report (per image)")
+    p.add_argument(
+        "--plot", metavar="FILE", help="draw corners on images, errors per image, camera poses (PNG)"
+    )
+    p.set_defaults(run=_run)
+
+
+def _squares(text: str) -> tuple[int, int]:
+    columns, sep, rows = text.lower().partition("x")
+    if not (sep and columns.isdigit() and rows.isdigit()):
+        msg = f"expected COLSxROWS (squares), e.g. 10x7, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return int(columns), int(rows)
+
+
+def _run(args: argparse.Namespace) -> None:
+    from ..calibration import Board, calibrate_camera, find_boards
+    from ..calibration.inputs import read_images, read_tcp_poses
+
+    if args.board == "checkerboard" and args.marker_size is not None:
+        raise ContactLearnError(
+            "--marker-size: a checkerboard has no markers (did you mean --board charuco?)"
+        )
+    marker = None if args.marker_size is None else args.marker_size * 1e-3
+    board = Board(
+        args.board, *args.squares, args.square_size * 1e-3, marker, args.dictionary, args.legacy_charuco
+    )
+    poses = None if args.tcp_poses is None else read_tcp_poses(args.tcp_poses, args.images)
+    if poses is not None:
+        board.check_numbering()  # before the search of every image
+    images = read_images(args.images)
+    detections, size = find_boards(images, board, names=args.images)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # they are in .warnings, said below
+        calibration = calibrate_camera(
+            detections,
+            board,
+            size,
+            T_tcp_in_base=poses,
+            names=args.images,
+            method=args.method,
+            distortion=args.distortion,
+            max_obliquity=math.radians(args.max_obliquity),
+            bootstrap=args.bootstrap,
+            random_state=args.seed,
+        )
+    for name, reason in calibration.rejected.items():
+        say(f"{name}: not used: {reason}")
+    for note in calibration.warnings:
+        warn(note)
+    if args.plot:
+        from ..calibration.figure import plot_calibration
+
+        say(f"wrote {plot_calibration(args.plot, calibration, images)}")
+    if args.report:
+        from ..fileio import write_text_atomic
+
+        write_text_atomic(args.report, json.dumps(calibration.to_dict(), indent=1) + "\n")
+        say(f"wrote {args.report}")
+    calibration.camera.save(args.output)
+    say(f"wrote {args.output}")
+    for line in summary(calibration):
+        result(line)
+
+
+def summary(calibration) -> list[str]:
+    """What the command prints on stdout: the errors, the camera, the hand-eye, with their spread."""
+    camera, u = calibration.camera, calibration.uncertainty
+    spread = {} if u is None else u.intrinsics
+    lines = [
+        f"reprojection error {calibration.intrinsics.rms:.3f} px rms over {calibration.used.sum()} of "
+        f"{len(calibration.names)} images"
+    ]
+    values = {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
+    lines.append(
+        "intrinsics [px]: " + ", ".join(f"{k} {v:.2f}{_pm(spread.get(k), '.2f')}" for k, v in values.items())
+    )
+    if camera.distortion is not None:
+        names = list(calibration.intrinsics.std)[4:]
+        lines.append(
+            "distortion: "
+            + ", ".join(
+                f"{k} {v:.4g}{_pm(spread.get(k), '.2g')}"
+                for k, v in zip(names, camera.distortion, strict=True)
+            )
+        )
+    if calibration.hand_eye is not None:
+        X = calibration.hand_eye.T_camera_in_tcp
+        t_std = None if u is None or u.translation is None else u.translation * 1e3
+        r_std = None if u is None or u.rotation is None else np.degrees(u.rotation)
+        rotation = np.degrees(_rotation_vector(X))
+        lines.append(
+            f"T_camera_in_tcp: translation {_vector(X[:3, 3] * 1e3)}{_pm_vector(t_std)} mm, "
+            f"rotation vector {_vector(rotation)}{_pm_vector(r_std, '.3f')} deg "
+            f"({calibration.hand_eye.method})"
+        )
+        board = calibration.hand_eye
+        lines.append(
+            f"board in base: origin {_vector(board.T_board_in_base[:3, 3] * 1e3)} mm; "
+            f"views agree to {np.sqrt(np.mean(board.translation_residual**2)) * 1e3:.2f} mm, "
+            f"{np.degrees(np.sqrt(np.mean(board.rotation_residual**2))):.3f} deg rms"
+        )
+    return lines
+
+
+def _rotation_vector(T: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(T[:3, :3]).as_rotvec()
+
+
+def _vector(values: np.ndarray, spec: str = ".2f") -> str:
+    return "[" + ", ".join(f"{v:{spec}}" for v in values) + "]"
+
+
+def _pm(value: float | None, spec: str) -> str:
+    return "" if value is None else f" ± {value:{spec}}"
+
+
+def _pm_vector(values: np.ndarray | None, spec: str = ".2f") -> str:
+    return "" if values is None else f" ± {_vector(values, spec)}"

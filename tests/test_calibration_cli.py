@@ -1,0 +1,134 @@
+"""``contactlearn calibrate`` on pictures of a board with known camera, board and hand-eye: the
+files it writes, what it prints, and the one-line errors of bad input."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from contactlearn.camera import PinholeCamera
+from contactlearn.cli import main
+
+cv2 = pytest.importorskip("cv2")
+
+from contactlearn.calibration import HAND_EYE_METHODS, Board, board_picture, viewing_poses  # noqa: E402
+from contactlearn.calibration.inputs import read_tcp_poses, write_tcp_poses_csv  # noqa: E402
+from contactlearn.cli import calibrate as calibrate_command  # noqa: E402
+from contactlearn.geometry import invert_pose, pose_from_rotation_translation  # noqa: E402
+
+BOARD = Board("checkerboard", 10, 7, 0.025)
+CAMERA = PinholeCamera(600.0, 602.0, 321.3, 238.7, 640, 480)
+T_CAMERA_IN_TCP = pose_from_rotation_translation(
+    Rotation.from_euler("xyz", [2.0, -3.0, 91.0], degrees=True).as_matrix(), [0.05, -0.03, 0.04]
+)
+T_BOARD_IN_BASE = pose_from_rotation_translation(
+    Rotation.from_euler("xz", [180.0, 20.0], degrees=True).as_matrix(), [0.5, 0.0, 0.0]
+)
+BOARD_ARGS = ["--squares", "10x7", "--square-size", "25"]
+
+
+@pytest.fixture(scope="module")
+def pictures(tmp_path_factory) -> tuple[list[str], Path]:
+    """12 pictures of the board from a wrist camera, and the TCP poses CSV (image names, shuffled)."""
+    folder = tmp_path_factory.mktemp("board")
+    poses = viewing_poses(BOARD, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=12, seed=5)
+    names = []
+    for i, T in enumerate(poses):
+        names.append(str(folder / f"view{i:02d}.png"))
+        cv2.imwrite(
+            names[-1], board_picture(BOARD, CAMERA, invert_pose(T @ T_CAMERA_IN_TCP) @ T_BOARD_IN_BASE)
+        )
+    order = np.random.default_rng(0).permutation(len(names))  # rows matched to images by name
+    write_tcp_poses_csv(folder / "poses.csv", poses[order], [names[i] for i in order])
+    np.savez(folder / "poses.npz", T_tcp_in_base=poses)
+    return names, folder
+
+
+def _run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_calibrate_writes_the_camera_report_and_figure(pictures, capsys, tmp_path):
+    names, folder = pictures
+    out, report, plot = tmp_path / "camera.json", tmp_path / "report.json", tmp_path / "calibration.png"
+    code, stdout, err = _run(capsys, "calibrate", *names, *BOARD_ARGS, "--tcp-poses", folder / "poses.csv",
+                             "-o", out, "--report", report, "--plot", plot, "--bootstrap", 10)  # fmt: skip
+    assert code == 0, err
+    camera = PinholeCamera.load(out)
+    assert abs(camera.fx - CAMERA.fx) < 1.0 and abs(camera.cy - CAMERA.cy) < 1.0
+    X = camera.T_camera_in_tcp
+    assert np.degrees(Rotation.from_matrix(X[:3, :3] @ T_CAMERA_IN_TCP[:3, :3].T).magnitude()) < 0.1
+    assert np.linalg.norm(X[:3, 3] - T_CAMERA_IN_TCP[:3, 3]) < 1e-3
+    assert stdout.startswith("reprojection error 0.") and "T_camera_in_tcp: translation [50.0" in stdout
+    data = json.loads(report.read_text())
+    assert data["format"] == "contactlearn.calibration" and data["version"] == 1
+    assert [row["name"] for row in data["images"]] == names and data["bootstrap"]["n_samples"] == 10
+    assert all(row["rms_px"] < 0.3 for row in data["images"] if row["used"])
+    assert plot.stat().st_size > 50_000
+
+
+def test_pose_files_in_csv_and_npz_give_the_same_poses(pictures):
+    names, folder = pictures
+    assert np.allclose(
+        read_tcp_poses(folder / "poses.csv", names), read_tcp_poses(folder / "poses.npz", names)
+    )
+
+
+def test_help_names_the_defaults_and_the_choices_match_the_library(capsys):
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default daniilidis)" in text and "(default 60)" in text and "(default 100)" in text
+    assert calibrate_command._METHODS == HAND_EYE_METHODS
+
+
+def _short_csv(folder: Path) -> Path:
+    path = folder / "short.csv"
+    write_tcp_poses_csv(path, np.broadcast_to(np.eye(4), (3, 4, 4)))
+    return path
+
+
+BAD = {
+    "fewer poses than images": (
+        ["{images}", *BOARD_ARGS, "--tcp-poses", "{short}"],
+        r"short.csv: 3 TCP poses for 12 images; expected one pose per image$",
+    ),
+    "no pose file": (
+        ["{images}", *BOARD_ARGS, "--tcp-poses", "{folder}/missing.csv"],
+        r"missing.csv: cannot read as a CSV",
+    ),
+    "a board of other size": (
+        ["{three}", "--squares", "9x6", "--square-size", "25"],
+        r"no checkerboard of 9x6 squares of 25 mm found in any of the 3 images \(is the board spec right\?",
+    ),
+    "a board alike both ways up": (
+        ["{images}", "--squares", "9x7", "--square-size", "25", "--tcp-poses", "{folder}/poses.npz"],
+        r"looks the same turned by 180 degrees",
+    ),
+    "ChArUco without markers": (
+        ["{images}", "--board", "charuco", *BOARD_ARGS],
+        r"board: expected a ChArUco marker \[m\] smaller than its square, got None$",
+    ),
+    "not an image": (["{three}", "{folder}/poses.csv", *BOARD_ARGS], r"poses.csv: cannot read as an image"),
+}
+
+
+@pytest.mark.parametrize(("args", "match"), BAD.values(), ids=BAD.keys())
+def test_bad_input_is_a_one_line_error_and_writes_nothing(pictures, capsys, tmp_path, args, match):
+    names, folder = pictures
+    lists, short = {"{images}": names, "{three}": names[:3]}, _short_csv(tmp_path)
+    argv = [
+        item for a in args for item in (lists[a] if a in lists else [a.format(folder=folder, short=short)])
+    ]
+    out = tmp_path / "camera.json"
+    code, _, err = _run(capsys, "calibrate", *argv, "-o", out, "--bootstrap", 0)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1 and lines[0].startswith("error: "), err
+    assert re.search(match, lines[0]) and not out.exists()
