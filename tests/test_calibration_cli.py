@@ -85,7 +85,7 @@ def test_help_names_the_defaults_and_the_choices_match_the_library(capsys):
     with pytest.raises(SystemExit):
         main(["calibrate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default daniilidis)" in text and "(default 60)" in text and "(default 100)" in text
+    assert "(default: daniilidis)" in text and "(default: 60.0)" in text and "(default: 100)" in text
     assert calibrate_command._METHODS == HAND_EYE_METHODS
 
 

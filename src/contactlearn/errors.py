@@ -27,5 +27,9 @@ class BagFormatError(ContactLearnError):
     """A recording lacks the topics or frames asked for, or cannot be read."""
 
 
+class OutputError(ContactLearnError):
+    """An output cannot be written there (a folder, a parent that is a file, no permission)."""
+
+
 class CalibrationError(ContactLearnError):
     """Camera calibration cannot proceed: a bad board spec, no board found, mismatched inputs."""

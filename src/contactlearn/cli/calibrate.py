@@ -6,12 +6,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import warnings
 
 import numpy as np
 
 from ..errors import ContactLearnError
-from ._common import count, positive_number, result, say, warn
+from ._common import count, output_file, plot_file, positive_number, result, say
 
 _METHODS = ("daniilidis", "tsai", "park", "horaud", "andreff")
 _DISTORTIONS = ("plumb_bob", "rational_polynomial", "none")
@@ -24,7 +23,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("images", nargs="+", metavar="IMAGE", help="images of the board (PNG, JPEG, ...)")
     board = p.add_argument_group("the board")
     board.add_argument(
-        "--board", choices=("checkerboard", "charuco"), default="checkerboard", help="(default checkerboard)"
+        "--board", choices=("checkerboard", "charuco"), default="checkerboard", help="its kind"
     )
     board.add_argument(
         "--squares",
@@ -42,7 +41,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     board.add_argument(
         "--dictionary",
         default="DICT_5X5_100",
-        help="ArUco dictionary of a ChArUco board (default DICT_5X5_100)",
+        help="ArUco dictionary of a ChArUco board",
     )
     board.add_argument("--legacy-charuco", action="store_true", help="a ChArUco board drawn by OpenCV < 4.6")
     p.add_argument(
@@ -55,33 +54,35 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--method",
         choices=_METHODS,
         default="daniilidis",
-        help="OpenCV's hand-eye method (default daniilidis)",
+        help="OpenCV's hand-eye method",
     )
     p.add_argument(
         "--distortion",
         choices=_DISTORTIONS,
         default="plumb_bob",
-        help="lens model: k1 k2 p1 p2 k3 (plumb_bob, the default), 8 coefficients (wide angle), or none",
+        help="lens model: k1 k2 p1 p2 k3 (plumb_bob), 8 coefficients (wide angle), or none",
     )
     p.add_argument(
         "--max-obliquity",
         type=positive_number,
         default=60.0,
         metavar="DEG",
-        help="images that see the board more obliquely are not used [deg] (default 60)",
+        help="images that see the board more obliquely are not used [deg]",
     )
     p.add_argument(
         "--bootstrap",
         type=count,
         default=100,
         metavar="N",
-        help="resamples of the images for the uncertainty, 0 for none (default 100)",
+        help="resamples of the images for the uncertainty, 0 for none",
     )
-    p.add_argument("--seed", type=count, default=0, help="seeds the bootstrap (default 0)")
+    p.add_argument("--seed", type=count, default=0, help="seeds the bootstrap")
     p.add_argument("-o", "--output", required=True, metavar="CAMERA.json", help="the camera file to write")
     p.add_argument("--report", metavar="REPORT.json", help="also write the calibration report (per image)")
     p.add_argument(
-        "--plot", metavar="FILE", help="draw corners on images, errors per image, camera poses (PNG)"
+        "--plot",
+        metavar="FILE",
+        help="draw corners on images, errors per image, camera poses (a folder gets calibration.png; a name without a figure suffix gets .png)",
     )
     p.set_defaults(run=_run)
 
@@ -97,6 +98,7 @@ def _squares(text: str) -> tuple[int, int]:
 def _run(args: argparse.Namespace) -> None:
     from ..calibration import Board, calibrate_camera, find_boards
     from ..calibration.inputs import read_images, read_tcp_poses
+    from ..fileio import write_text_atomic
 
     if args.board == "checkerboard" and args.marker_size is not None:
         raise ContactLearnError(
@@ -106,40 +108,28 @@ def _run(args: argparse.Namespace) -> None:
     board = Board(
         args.board, *args.squares, args.square_size * 1e-3, marker, args.dictionary, args.legacy_charuco
     )
+    output = output_file(args.output)
+    report = None if args.report is None else output_file(args.report, flag="--report")
+    plot = plot_file(args.plot, default_name="calibration.png")
     poses = None if args.tcp_poses is None else read_tcp_poses(args.tcp_poses, args.images)
     if poses is not None:
         board.check_numbering()  # before the search of every image
     images = read_images(args.images)
     detections, size = find_boards(images, board, names=args.images)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # they are in .warnings, said below
-        calibration = calibrate_camera(
-            detections,
-            board,
-            size,
-            T_tcp_in_base=poses,
-            names=args.images,
-            method=args.method,
-            distortion=args.distortion,
-            max_obliquity=math.radians(args.max_obliquity),
-            bootstrap=args.bootstrap,
-            random_state=args.seed,
-        )
+    calibration = calibrate_camera(
+        detections, board, size, T_tcp_in_base=poses, names=args.images, method=args.method,
+        distortion=args.distortion, max_obliquity=math.radians(args.max_obliquity),
+        bootstrap=args.bootstrap, random_state=args.seed,
+    )  # fmt: skip
     for name, reason in calibration.rejected.items():
         say(f"{name}: not used: {reason}")
-    for note in calibration.warnings:
-        warn(note)
-    if args.plot:
+    if plot is not None:
         from ..calibration.figure import plot_calibration
 
-        say(f"wrote {plot_calibration(args.plot, calibration, images)}")
-    if args.report:
-        from ..fileio import write_text_atomic
-
-        write_text_atomic(args.report, json.dumps(calibration.to_dict(), indent=1) + "\n")
-        say(f"wrote {args.report}")
-    calibration.camera.save(args.output)
-    say(f"wrote {args.output}")
+        plot_calibration(plot, calibration, images)
+    if report is not None:
+        write_text_atomic(report, json.dumps(calibration.to_dict(), indent=1) + "\n")
+    calibration.camera.save(output)
     for line in summary(calibration):
         result(line)
 
