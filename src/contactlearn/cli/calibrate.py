@@ -82,7 +82,8 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--plot",
         metavar="FILE",
-        help="draw corners on images, errors per image, camera poses (a folder gets calibration.png; a name without a figure suffix gets .png)",
+        help="draw corners on images, errors per image, camera poses (a folder gets "
+        "calibration.png; a name without a figure suffix gets .png)",
     )
     p.set_defaults(run=_run)
 
