@@ -7,6 +7,10 @@ from pathlib import Path
 
 import pytest
 
+# Offscreen rendering without a display: chosen before any test module imports MuJoCo.
+if "DISPLAY" not in os.environ:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 _DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 
 

@@ -36,7 +36,7 @@ from ..camera import PinholeCamera, camera_looking_at
 from ..demonstration import Demonstration, ImageKeypoints
 from ..geometry import invert_pose, pose_from_rotation_translation, transform_points
 from ..keypoints import lift_keypoints
-from .robot import CableEnv, HandGains, SimEnv, make_env
+from .robot import CableEnv, HandGains, Observation, SimEnv, make_env
 from .scenes import RAKE_START_HEIGHT, TIMESTEP, TOOL_DOWN, CableSceneParams, RakeSceneParams
 
 #: Hand target beyond a taut cable [m], and into table and border [m].
@@ -122,6 +122,7 @@ def record_demonstration(
     seed: int = 0,
     camera: CameraSettings | None = None,
     hand: HandGains | None = None,
+    on_frame: Callable[[Observation], None] | None = None,
 ) -> SimDemonstration:
     """Play the task's scripted demonstration in simulation and observe it with the camera.
 
@@ -132,13 +133,15 @@ def record_demonstration(
     seed : seeds the hand's tremor, the keypoint noise and the missing keypoints
     camera, hand : observation and hand settings (default: :class:`CameraSettings`,
         :class:`~.robot.HandGains`)
+    on_frame : called at every camera frame with its observation, while the environment is in
+        that state (e.g. to render it)
     """
     camera, hand = camera or CameraSettings(), hand or HandGains()
     env = _as_env(env_or_params)
     rng = np.random.default_rng(seed)
     strokes = cable_strokes(env.params) if isinstance(env, CableEnv) else rake_strokes(env.params)
     env.reset()
-    poses, labels, times = _play(env, strokes, _tremor(rng, strokes, camera.tremor), hand, camera)
+    poses, labels, times = _play(env, strokes, _tremor(rng, strokes, camera.tremor), hand, camera, on_frame)
     keypoints = transform_points(poses[:, None], env.keypoints_in_object)
     if camera.view is not None:
         missing = rng.random(keypoints.shape[:2]) < camera.missing_probability
@@ -225,6 +228,7 @@ def _play(
     tremor: CubicSpline,
     hand: HandGains,
     camera: CameraSettings,
+    on_frame: Callable[[Observation], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step the hand through the strokes; true object poses, labels and times per frame."""
     every = round(1.0 / (camera.rate_hz * TIMESTEP))
@@ -242,6 +246,8 @@ def _play(
                 poses.append(obs.T_object_in_base)
                 labels.append(obs.truth.mode_index)
                 times.append(obs.t)
+                if on_frame is not None:
+                    on_frame(obs)
     return np.array(poses), np.array(labels), np.array(times)
 
 

@@ -17,6 +17,7 @@ the object origin in base axes, the input of ``ContactMonitor.update``.
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -51,7 +52,13 @@ FT_NOISE_STD = (0.2, 0.2, 0.2, 0.005, 0.005, 0.005)
 
 
 def import_mujoco():
-    """The ``mujoco`` module, or a clear error when the ``[sim]`` extra is not installed."""
+    """The ``mujoco`` module, or a clear error when the ``[sim]`` extra is not installed.
+
+    Without a display, offscreen rendering goes through EGL (``MUJOCO_GL=egl``) unless
+    ``MUJOCO_GL`` says otherwise.
+    """
+    if "DISPLAY" not in os.environ and "WAYLAND_DISPLAY" not in os.environ:
+        os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
     except ImportError as error:

@@ -17,6 +17,30 @@ from ..geometry import invert_pose, pose_from_rotation_translation
 
 Vec3 = tuple[float, float, float]
 
+
+@dataclass(frozen=True)
+class Decoration:
+    """MJCF that only a camera sees, added to a scene's (see :mod:`.appearance`): none of it
+    collides or weighs anything, so the physics of a decorated scene is the plain one's.
+
+    Attributes
+    ----------
+    visual : inside ``<visual>`` (quality, headlight)
+    asset : inside ``<asset>`` (textures, materials)
+    lights : replaces the scene's two lights
+    world : added to the world body (floor, sky, a hand, boards)
+    object : added to the held object's body (keypoint markers), object frame
+    hidden : names of the scene's geoms the camera does not see (drawn otherwise here)
+    """
+
+    visual: str = ""
+    asset: str = ""
+    lights: str | None = None
+    world: str = ""
+    object: str = ""
+    hidden: tuple[str, ...] = ()
+
+
 #: TCP orientation of the home pose: tool z axis pointing down (x forward, y mirrored).
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
 #: Physics timestep [s]: one step per control step at 500 Hz.
@@ -145,8 +169,9 @@ class CableSceneParams:
         """(1, 3) object [m]: the plug's single keypoint, at the plug origin."""
         return np.zeros((1, 3))
 
-    def to_xml(self) -> str:
-        """MJCF of the scene: bench, pivots, two limited spatial tendons and the robot."""
+    def to_xml(self, decoration: Decoration | None = None) -> str:
+        """MJCF of the scene: bench, pivots, two limited spatial tendons and the robot (and
+        ``decoration``, for a camera)."""
         p0, p1, a = np.asarray(self.pivot0), np.asarray(self.pivot1), self.anchor
         bench_centre = (p0 + p1) / 2 + [0.0, -0.1, 0.0]
         posts = "".join(
@@ -177,7 +202,7 @@ class CableSceneParams:
         )
         home = cable_home_tcp(self)
         tendon = f"<tendon>{tendons}</tendon>"
-        return robot_xml("cable", world, plug, home, self.T_object_in_tcp, tendon)
+        return robot_xml("cable", world, plug, home, self.T_object_in_tcp, tendon, decoration)
 
 
 #: Cable limit as (time constant [s], damping ratio) and impedance: stretches < 1 mm at 100 N.
@@ -283,8 +308,9 @@ class RakeSceneParams:
         h = self.edge_half_length * 0.75
         return np.array([[-h, 0, 0], [0, 0, 0], [h, 0, 0], 0.5 * self.handle_end_in_object])
 
-    def to_xml(self) -> str:
-        """MJCF of the scene: tilted table with a border, the rake, and the robot."""
+    def to_xml(self, decoration: Decoration | None = None) -> str:
+        """MJCF of the scene: tilted table with a border, the rake, and the robot (and
+        ``decoration``, for a camera)."""
         T_table = self.T_table_in_base
         size_y = 0.3
         centre_y = self.border_offset - size_y  # table extends 2 size_y back from the border
@@ -313,7 +339,7 @@ class RakeSceneParams:
             f' {NO_COLLISION} rgba=".8 .6 .3 1"/>'
         )
         home = rake_home_tcp(self)
-        return robot_xml("rake", world, rake, home, self.T_object_in_tcp, "")
+        return robot_xml("rake", world, rake, home, self.T_object_in_tcp, "", decoration)
 
 
 #: [m] height of the head edge above the table at the rake's start pose.
@@ -333,6 +359,10 @@ def rake_home_tcp(params: RakeSceneParams) -> np.ndarray:
 ROBOT_TIME_CONSTANT = 0.01
 
 
+#: The scenes' lights, unless a decoration replaces them.
+DEFAULT_LIGHTS = """<light pos="0 -0.4 1.5" dir="0 0.2 -1" diffuse=".8 .8 .8"/>
+    <light pos="-1 -1 1" dir="1 1 -1" diffuse=".3 .3 .3"/>"""
+
 #: Flange body: mass [kg] and diagonal inertia [kg m^2].
 FLANGE_MASS = 0.3
 FLANGE_INERTIA = "1e-3 1e-3 1e-3"
@@ -345,28 +375,32 @@ def robot_xml(
     T_tcp_home: np.ndarray,
     T_object_in_tcp: np.ndarray,
     extra: str,
+    decoration: Decoration | None = None,
 ) -> str:
-    """The complete MJCF: ``world`` geoms, the robot flange holding ``object_body``, ``extra``.
+    """The complete MJCF: ``world`` geoms, the robot flange holding ``object_body``, ``extra``,
+    and the camera's ``decoration`` if any.
 
     The force/torque sensor site ``ft`` lies in the object body at the TCP origin with TCP axes,
     so the sensors read the wrench the flange exerts on the object at the TCP, in TCP axes.
     """
     T_tcp_in_object = invert_pose(T_object_in_tcp)
+    deco = decoration or Decoration()
+    lights = DEFAULT_LIGHTS if deco.lights is None else deco.lights
+    asset = f"\n  <asset>{deco.asset}</asset>" if deco.asset else ""
     return f"""<mujoco model="{name}">
   <compiler angle="radian"/>
   <option timestep="{TIMESTEP}" integrator="implicitfast"/>
-  <visual><global offwidth="1280" offheight="960"/></visual>
+  <visual><global offwidth="1280" offheight="960"/>{deco.visual}</visual>{asset}
   <worldbody>
-    <light pos="0 -0.4 1.5" dir="0 0.2 -1" diffuse=".8 .8 .8"/>
-    <light pos="-1 -1 1" dir="1 1 -1" diffuse=".3 .3 .3"/>
-    {world}
+    {lights}
+    {world}{deco.world}
     <body name="tcp_target" mocap="true" {_pose_attrs(T_tcp_home)}/>
     <body name="tcp" {_pose_attrs(T_tcp_home)}>
       <freejoint name="tcp"/>
       <inertial pos="0 0 0" mass="{FLANGE_MASS}" diaginertia="{FLANGE_INERTIA}"/>
       <geom type="cylinder" size="0.035 0.02" pos="0 0 -0.02" {NO_COLLISION} rgba=".6 .6 .65 1"/>
       <body name="object" {_pose_attrs(T_object_in_tcp)}>
-        {object_body}
+        {object_body}{deco.object}
         <site name="object" size="0.005" rgba="1 0 0 1"/>
         <site name="ft" {_pose_attrs(T_tcp_in_object)} size="0.005" rgba="0 1 0 1"/>
       </body>
