@@ -38,7 +38,8 @@ def cable_csv(tmp_path):
     [
         ("", "empty file"),
         ("t,label,kp0_x,kp0_y\n0,0,1,2\n", "header column"),
-        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,nan\n1,0,1,2,3\n", "field 'kp0_z'"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,nan\n1,0,1,2,3\n", "1 with a missing keypoint"),
+        ("t,label,kp0_x,kp0_y,kp0_z\n0,0,1,2,3\n0,0,1,2,4\n", "field 't': frames 0 and 1"),
         ("t,label,kp0_x,kp0_y,kp0_z\n1,0,1,2,3\n0,0,1,2,3\n", "field 't'"),
     ],
 )
@@ -52,22 +53,48 @@ def test_fit_bad_demo_exits_1_and_writes_nothing(tmp_path, capsys, content, matc
     assert not out.exists() and list(tmp_path.iterdir()) == [demo]
 
 
-def test_fit_unknown_constraint_type(tmp_path, capsys, cable_csv):
-    code, err = run(
+def usage_error(capsys, *argv):
+    """The last stderr line of a usage error (exit 2)."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(list(argv))
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def test_fit_unknown_constraint_type_is_bad_usage(tmp_path, capsys, cable_csv):
+    line = usage_error(
         capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--constraints", "free,spring"
     )
-    assert code == 1 and "unknown constraint type 'spring'" in one_line_error(err)
+    assert "--constraints: unknown constraint type 'spring'" in line
 
 
-@pytest.mark.parametrize("known", ["1radius=0.28", "x.radius=1", "1.radius=abc", "1.radius="])
-def test_fit_bad_known_syntax(tmp_path, capsys, cable_csv, known):
-    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--known", known)
-    assert code == 1 and "expected MODE.PARAM=VALUE" in one_line_error(err)
+BAD_KNOWN = ["1radius=0.28", "x.radius=1", "1.radius=abc", "1.radius=", "1.radius=-0_002", "1.radius=inf",
+             "x1.radius=1", "1.=2"]  # fmt: skip
 
 
-def test_fit_bad_modes(tmp_path, capsys, cable_csv):
-    code, err = run(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--modes", "0")
-    assert code == 1 and "--modes: expected 'auto' or a positive integer" in one_line_error(err)
+@pytest.mark.parametrize("known", BAD_KNOWN)
+def test_fit_bad_known_syntax_is_bad_usage(tmp_path, capsys, cable_csv, known):
+    line = usage_error(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--known", known)
+    assert "--known: expected MODE.PARAM=VALUE" in line and repr(known) in line
+
+
+def test_fit_wrong_size_of_a_known_parameter_is_an_error(tmp_path, capsys, cable_csv):
+    out = tmp_path / "m.json"
+    code, err = run(capsys, "fit", str(cable_csv), "-o", str(out), "--known", "1.center=1,2")
+    assert code == 1 and "known 'center' must be 3 finite number(s), got [1.0, 2.0]" in one_line_error(err)
+    assert not out.exists()
+
+
+def test_fewer_constraint_types_than_labelled_modes_is_an_error(tmp_path, capsys, cable_csv):
+    args = ("fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--constraints", "free", "--use-labels")
+    code, err = run(capsys, *args)
+    assert code == 1 and "constraints: 1 type given for 3 modes" in one_line_error(err)
+
+
+@pytest.mark.parametrize("modes", ["0", "-1", "1_0", "two", " 2"])
+def test_fit_bad_modes_is_bad_usage(tmp_path, capsys, cable_csv, modes):
+    line = usage_error(capsys, "fit", str(cable_csv), "-o", str(tmp_path / "m.json"), "--modes", modes)
+    assert "--modes: expected 'auto' or a positive integer" in line
 
 
 def test_bad_usage_exits_2(capsys):
@@ -84,10 +111,10 @@ def test_module_entry_point_runs(flags):
     assert result.returncode == 0 and "fit" in result.stdout and "replay" in result.stdout
 
 
-def test_lengths_are_printed_in_mm_below_a_metre_else_in_metres():
+def test_lengths_are_printed_in_mm_to_a_tenth_below_ten_metres():
     from contactlearn.cli.learn import _length
 
-    assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19.4 m")
+    assert (_length(0.0123), _length(19.3549)) == ("12.3 mm", "19355 mm")
 
 
 def test_fit_writes_a_model_with_the_true_pivots(tmp_path, capsys, cable_csv):
@@ -112,6 +139,30 @@ def test_segment_writes_one_label_per_input_frame(tmp_path, capsys, cable_csv):
     truth = cable_demo(seed=0).demo.labels
     assert np.mean(labels == truth) > 0.9  # the issue's agreement target
     assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_segment_cleans_the_recording_and_says_what_it_dropped(tmp_path, capsys):
+    """Issue 9: repeats, a (0, 0, 0) first frame before a 4.5 s gap and a 1e12 coordinate."""
+    demo = cable_demo(seed=0).demo
+    rows = np.sort(np.r_[np.arange(demo.n_frames), np.arange(5, 400, 20)])  # 20 frames sent twice
+    t, keypoints = np.r_[-4.5, demo.t[rows]], np.concatenate([np.zeros((1, 1, 3)), demo.keypoints[rows]])
+    keypoints[200, 0, 2] = 1e12
+    lines = ["t,kp0_x,kp0_y,kp0_z"] + [f"{a:.4f},{x:.6f},{y:.6f},{z:.6f}" for a, (x, y, z) in
+                                        zip(t, keypoints[:, 0], strict=True)]  # fmt: skip
+    path = tmp_path / "glitchy.csv"
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "labels.csv"
+    code, err = run(capsys, "segment", str(path), "-o", str(out))
+    assert code == 0, err
+    assert (
+        "glitchy.csv: dropped 20 repeated frame(s); dropped 1 frame(s) with a missing keypoint (zero "
+        "or not finite); dropped 1 frame(s) of impossible jumps (> 5 m/s) (of 471 rows)"
+    ) in err
+    written = out.read_text().splitlines()[1:]
+    assert len(written) == 471 and [float(r.split(",")[0]) for r in written] == pytest.approx(t, abs=1e-4)
+    labels = np.array([int(r.split(",")[1]) for r in written])
+    keep = np.r_[False, np.diff(t) > 0]  # one row per frame, the depth miss left out
+    assert np.mean(labels[keep] == demo.labels) > 0.9
 
 
 def _dropped(err: str) -> int:
