@@ -29,3 +29,7 @@ class BagFormatError(ContactLearnError):
 
 class OutputError(ContactLearnError):
     """An output cannot be written there (a folder, a parent that is a file, no permission)."""
+
+
+class CalibrationError(ContactLearnError):
+    """Camera calibration cannot proceed: a bad board spec, no board found, mismatched inputs."""
