@@ -60,10 +60,10 @@ def count(name: str, value: int) -> int:
 _NOT_REAL = {"b": "true/false values", "U": "text", "S": "bytes", "c": "complex numbers", "O": "mixed values"}
 
 
-def real_array(value: object, *, dtype: type = np.float64) -> np.ndarray:
-    """``value`` as a finite array of ``dtype``; ValueError (no name: the caller adds it) if it
-    holds text, bools, complex or mixed values (an integer beyond int64 is mixed), is ragged,
-    or holds NaN or Inf."""
+def real_array(value: object, *, dtype: type = np.float64, finite: bool = True) -> np.ndarray:
+    """``value`` as an array of ``dtype``; ValueError (no name: the caller adds it) if it holds
+    text, bools, complex or mixed values (an integer beyond int64 is mixed), is ragged, or
+    (``finite``) holds NaN or Inf."""
     try:
         array = np.asarray(value)
     except (TypeError, ValueError, OverflowError):
@@ -75,7 +75,7 @@ def real_array(value: object, *, dtype: type = np.float64) -> np.ndarray:
         raise ValueError(msg)
     with np.errstate(over="ignore"):
         array = array.astype(dtype)
-    if not np.all(np.isfinite(array)):
+    if finite and not np.all(np.isfinite(array)):
         msg = "expected finite numbers, got NaN or Inf"
         raise ValueError(msg)
     return array

@@ -26,8 +26,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import checks
 from .errors import DemoFormatError
 from .fileio import atomic_output, write_text_atomic
+from .geometry import check_poses
 from .hygiene import MAX_SPEED, Hygiene, clean_rows
 
 
@@ -80,10 +82,11 @@ class Demonstration:
         Demonstration
             The kept frames, with ``hygiene`` saying what was dropped.
         """
-        t = np.asarray(t, dtype=np.float64)
-        keypoints = np.asarray(keypoints, dtype=np.float64)
+        t = _real(source, "t", t)
+        keypoints = _real(source, "keypoints", keypoints, finite=False)
         labels = None if labels is None else np.asarray(labels)
         _check_shapes(source, t, keypoints, labels)
+        _check_metres(source, keypoints)
         report = clean_rows(t, keypoints, labels, source=source, max_speed=max_speed)
         kept = report.kept
         return cls(t[kept], keypoints[kept], None if labels is None else labels[kept], source, report)
@@ -126,8 +129,8 @@ class Demonstration:
         arrays = _read_npz(path, required=("t", "keypoints"), allowed={"t", "keypoints", "labels"})
         labels = arrays.get("labels")
         return cls.from_rows(
-            np.asarray(arrays["t"], dtype=np.float64),
-            np.asarray(arrays["keypoints"], dtype=np.float64),
+            arrays["t"],
+            arrays["keypoints"],
             None if labels is None else _labels(path, labels),
             source=str(path),
             max_speed=max_speed,
@@ -202,13 +205,13 @@ class ImageKeypoints:
             msg = f"{path}: field 'depth_scale': only for integer 'depth_images'; 'depth' is in metres"
             raise DemoFormatError(msg)
         labels = arrays.get("labels")
-        n = len(np.atleast_1d(arrays["t"]))
-        camera_poses = _per_frame(arrays.get("T_camera_in_base"), n)
-        tcp_poses = _per_frame(arrays.get("T_tcp_in_base"), n)
+        t = _real(path, "t", arrays["t"])
+        camera_poses = _per_frame(path, "T_camera_in_base", arrays.get("T_camera_in_base"), len(t))
+        tcp_poses = _per_frame(path, "T_tcp_in_base", arrays.get("T_tcp_in_base"), len(t))
         return cls(
-            np.asarray(arrays["t"], dtype=np.float64),
-            np.asarray(arrays["pixels"], dtype=np.float64),
-            None if "depth" not in arrays else np.asarray(arrays["depth"], dtype=np.float64),
+            t,
+            _real(path, "pixels", arrays["pixels"], finite=False),
+            None if "depth" not in arrays else _real(path, "depth", arrays["depth"], finite=False),
             images,
             None if labels is None else _labels(path, labels),
             camera_poses,
@@ -227,12 +230,44 @@ class ImageKeypoints:
             np.savez_compressed(tmp, **arrays)
 
 
-def _per_frame(poses: NDArray | None, n: int) -> NDArray[np.float64] | None:
-    """(N, 4, 4) transforms from one (4, 4) or a stack (a wrong shape is left to the validation)."""
+def _per_frame(path: Path, name: str, poses: NDArray | None, n: int) -> NDArray[np.float64] | None:
+    """(N, 4, 4) rigid transforms from one (4, 4) or a stack (a wrong count is left to the validation)."""
     if poses is None:
         return None
-    poses = np.asarray(poses, dtype=np.float64)
-    return np.broadcast_to(poses, (n, 4, 4)) if poses.shape == (4, 4) else poses
+    poses = _real(path, name, poses)
+    try:
+        stack = check_poses(poses.reshape(-1, 4, 4) if poses.shape == (4, 4) else poses, name=name)
+    except ValueError as error:
+        msg = f"{path}: field '{name}': {str(error).removeprefix(name + ': ')}"
+        raise DemoFormatError(msg) from None
+    return np.broadcast_to(stack[0], (n, 4, 4)) if poses.shape == (4, 4) else stack
+
+
+def _real(source: str | Path, name: str, value: ArrayLike, *, finite: bool = True) -> NDArray[np.float64]:
+    """``value`` as float64 if it holds real numbers (not text, bools or complex); else the
+    one-line error naming the field. ``finite=False`` lets NaN and Inf through (missing points)."""
+    try:
+        return checks.real_array(value, finite=finite)
+    except ValueError as error:
+        msg = f"{source}: field '{name}': {error}"
+        raise DemoFormatError(msg) from None
+
+
+#: The median distance of the keypoints from the origin above which they are not plausibly in
+#: metres [m]: the largest arms reach ~4 m, and a cell's base frame is within a few metres of it.
+MAX_PLAUSIBLE_DISTANCE = 10.0
+
+
+def _check_metres(source: str, keypoints: NDArray[np.float64]) -> None:
+    """Refuse keypoints that are not plausibly metres in a robot's frame (mm, or x1e12)."""
+    distance = np.linalg.norm(keypoints, axis=-1)
+    present = distance[np.isfinite(distance) & (distance > 0)]
+    typical = float(np.median(present)) if present.size else 0.0
+    if typical > MAX_PLAUSIBLE_DISTANCE:
+        msg = (f"{source}: field 'keypoints': the keypoints lie a median {typical:.3g} m from the "
+               f"origin, more than a robot cell's {MAX_PLAUSIBLE_DISTANCE:g} m: not plausibly metres "
+               "(convert millimetres to metres, or express them in the robot's base frame)")  # fmt: skip
+        raise DemoFormatError(msg)
 
 
 def _depth_in_metres(path: Path, images: NDArray, scale: NDArray | None) -> NDArray[np.float64]:
@@ -241,12 +276,15 @@ def _depth_in_metres(path: Path, images: NDArray, scale: NDArray | None) -> NDAr
             msg = (f"{path}: field 'depth_images': integer depths need 'depth_scale' [m per unit] "
                    "(0.001 for a RealSense)")  # fmt: skip
             raise DemoFormatError(msg)
-        return np.asarray(images, dtype=np.float64)
-    value = np.asarray(scale, dtype=np.float64)
+        return _real(path, "depth_images", images, finite=False)
+    try:
+        value = checks.real_array(scale)
+    except ValueError:
+        value = np.zeros(0)
     if value.shape != () or not 0.0 < float(value) < np.inf:
         msg = f"{path}: field 'depth_scale': expected one positive number [m per unit], got {scale!r}"
         raise DemoFormatError(msg)
-    return np.asarray(images, dtype=np.float64) * float(value)
+    return _real(path, "depth_images", images, finite=False) * float(value)
 
 
 def _validate_image_keypoints(image: ImageKeypoints) -> None:
@@ -355,6 +393,8 @@ def _parse_rows(path: Path, header: list[str], body: list[list[str]]) -> NDArray
             raise DemoFormatError(msg)
         try:
             values[i] = [float(cell) for cell in row]
+            if any("_" in cell for cell in row):  # float() reads -0_002 as -2
+                raise ValueError
         except ValueError:
             msg = f"{path}: row {i + 2}: expected numbers, got {','.join(row)[:60]!r}"
             raise DemoFormatError(msg) from None
@@ -371,7 +411,7 @@ def _first_keypoint_column(header: list[str]) -> int:
 
 
 def _labels(path: Path | str, raw: NDArray) -> NDArray[np.int64]:
-    raw = np.asarray(raw, dtype=np.float64)
+    raw = _real(path, "label", raw)
     if np.any(raw != np.round(raw)) or np.any(raw < 0):
         msg = f"{path}: field 'label': expected non-negative integers"
         raise DemoFormatError(msg)

@@ -124,6 +124,8 @@ def learn_task(
     types = None if constraints == "auto" else [get_constraint(name).type for name in constraints]
     n_modes = _mode_count(modes, types)
     known = dict(known or {})
+    for demo in demos:
+        _check_moves(demo, max_deviation)
     poses = _poses_in_one_object_frame(demos, max_deviation)
     pose_kind = poses[0].pose_kind
     results = _segment_all(demos, poses, n_modes, use_labels, random_state, max_deviation)
@@ -162,6 +164,17 @@ def learn_task(
     monitor = {"force_threshold": float(force_threshold), "window": int(window)}
     model = TaskModel(modes_out, pose_kind=pose_kind, monitor=monitor)
     return TaskFit(model, tuple(results), tuple(fits), tuple(scores))
+
+
+def _check_moves(demo: Demonstration, max_deviation: float) -> None:
+    """FitError if no keypoint moves farther from where it mostly is than the tracking is trusted
+    to (``max_deviation`` [m]): such a demonstration shows no motion to learn from."""
+    spread = np.linalg.norm(demo.keypoints - np.median(demo.keypoints, axis=0), axis=-1).max()
+    if spread < max_deviation:
+        msg = (f"{demo.source}: the object never moves: its keypoints stay within {spread * 1e3:.1f} mm "
+               f"of where they are, under the {max_deviation * 1e3:g} mm the tracking is trusted to "
+               "(--max-deviation)")  # fmt: skip
+        raise FitError(msg)
 
 
 def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:
@@ -318,5 +331,6 @@ def learn_segmentation(
     ``max_deviation`` [m] gates frames whose keypoints don't fit a rigid pose and is the
     model error the segmentation tolerates, as in :func:`learn_task`.
     """
+    _check_moves(demo, max_deviation)
     kp = poses_from_keypoints(demo.keypoints, max_deviation=max_deviation, source=demo.source)
     return _segment_all([demo], [kp], _mode_count(modes, None), False, random_state, max_deviation)[0]

@@ -11,6 +11,7 @@ from sklearn.base import BaseEstimator
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
+from ..checks import positive
 from ..constraints import CONSTRAINT_TYPES, Constraint, get_constraint
 from ..constraints.base import chi2_quantile
 from ..errors import FitError
@@ -178,6 +179,8 @@ class GMMSegmenter(BaseEstimator):
         -------
         self
         """
+        for name in ("tolerance", "min_duration", "noise_floor"):  # sklearn checks settings in fit
+            positive(name, getattr(self, name))
         t, poses = _check_inputs(t, poses, pose_kind)
         keypoints = None if keypoints is None else np.asarray(keypoints, dtype=np.float64)
         features = pose_features(t, poses, pose_kind=pose_kind)
