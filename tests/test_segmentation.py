@@ -336,7 +336,7 @@ def test_bad_input_is_reported():
         segment(t, poses, n_modes=0, pose_kind="position")
     with pytest.raises(FitError, match="method: expected one of constraint, gmm, got 'hmm'"):
         segment(t, poses, pose_kind="position", method="hmm")
-    with pytest.raises(FitError, match="penalty: expected a positive number"):
+    with pytest.raises(ValueError, match="penalty: expected a positive number"):
         segment(t, poses, pose_kind="position", penalty=-1.0)
     with pytest.raises(FitError, match="expected a PoseTrack or a non-empty sequence"):
         ConstraintSegmenter().fit([])

@@ -9,6 +9,7 @@ from typing import Literal
 
 import numpy as np
 
+from ..checks import positive
 from ..constraints import CONSTRAINT_TYPES, Constraint, get_constraint
 from ..errors import FitError
 from ..segments import Array, Labels, Segmentation
@@ -170,9 +171,8 @@ class ConstraintSegmenter(Settings):
     # --- stages -------------------------------------------------------------------------------
 
     def _check_settings(self) -> None:
-        if not (isinstance(self.penalty, (int, float)) and 0 < self.penalty < np.inf):
-            msg = f"segment: penalty: expected a positive number, got {self.penalty!r}"
-            raise FitError(msg)
+        for name in ("penalty", "tolerance", "min_duration", "noise_floor"):  # checked in fit, as sklearn
+            positive(name, getattr(self, name))
 
     def _frames(self, track: PoseTrack) -> Frames:
         return Frames(
