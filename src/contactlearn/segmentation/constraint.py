@@ -15,7 +15,7 @@ from ..errors import FitError
 from ..segments import Array, Labels, Segmentation
 from .boundaries import BoundaryRules, place_boundaries
 from .changepoint import changepoint_labels
-from .evidence import Frames, best_fit, frame_costs, motion_evidence, plausible, refit
+from .evidence import Frames, best_fit, frame_costs, motion_evidence, plausible, refit, time_weights
 from .labels import contiguous_labels
 from .settings import Settings
 from .track import PoseTrack, as_tracks, candidate_counts
@@ -174,18 +174,18 @@ class ConstraintSegmenter(Settings):
         for name in ("penalty", "tolerance", "min_duration", "noise_floor"):  # checked in fit, as sklearn
             positive(name, getattr(self, name))
 
+    def _evidence(self, track: PoseTrack) -> Array:
+        """(N,) motion evidence of each frame times the time it stands for (:func:`time_weights`)."""
+        moving = motion_evidence(track.t, track.poses, keypoints=track.keypoints, window=self.motion_window,
+                                 scale=self.min_motion)  # fmt: skip
+        return moving * time_weights(track.t, self.max_gap)
+
     def _frames(self, track: PoseTrack) -> Frames:
         return Frames(
             t=track.t,
             poses=track.poses,
             keypoints=track.keypoints,
-            evidence=motion_evidence(
-                track.t,
-                track.poses,
-                keypoints=track.keypoints,
-                window=self.motion_window,
-                scale=self.min_motion,
-            ),  # fmt: skip
+            evidence=self._evidence(track),
             n_dof=track.n_dof,
             pose_kind=track.pose_kind,
             tolerance=self.tolerance,

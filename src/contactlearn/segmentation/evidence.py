@@ -71,6 +71,16 @@ def motion_evidence(
     return np.minimum(travel / scale, 1.0)
 
 
+def time_weights(t: ArrayLike, max_gap: float) -> Array:
+    """(N,) the time each frame stands for, in median frame intervals: half of each interval to
+    its neighbours, an interval counted as at most ``max_gap`` [s]. Evidence weighted so does
+    not depend on the frame rate, nor on how many frames a gate dropped from a stretch."""
+    steps = np.minimum(np.diff(np.asarray(t, dtype=np.float64)), max_gap)
+    share = np.concatenate([[0.0], steps / 2]) + np.concatenate([steps / 2, [0.0]])
+    share[[0, -1]] *= 2.0
+    return share / float(np.median(steps))
+
+
 def observed_time(t: ArrayLike, max_gap: float) -> float:
     """How long some frames show the object [s]: their time span, each gap between
     consecutive frames counted as at most ``max_gap`` [s] (nothing was seen in it).
