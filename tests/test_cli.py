@@ -189,14 +189,13 @@ def test_max_deviation_must_be_positive(capsys, cable_csv, value):
     assert exit_info.value.code == 2 and "expected a positive number" in capsys.readouterr().err
 
 
-def test_fit_warns_of_a_close_call_and_the_gate_decides_it(data_dir, tmp_path, capsys):
+def test_fit_warns_of_a_close_call(data_dir, tmp_path, capsys):
+    """The pooled threading labels: the back pivot's slack take holds radius by a narrow margin."""
     demos = [str(data_dir / "demos" / f"plug_threading_{i}.csv") for i in (1, 2)]
     out = tmp_path / "m.json"
     code, err = run(capsys, "fit", *demos, "--use-labels", "-o", str(out))
     assert code == 0, err
-    assert "warning: mode free_2: free space chosen, but radius nearly holds" in err
-    code, err = run(capsys, "fit", *demos, "--use-labels", "--max-deviation", "3.5", "-o", str(out))
-    assert code == 0, err
+    assert "warning: mode radius_1: radius holds by a narrow margin" in err
     types = [m["constraint"]["type"] for m in json.loads(out.read_text())["modes"]]
     assert types == ["free", "radius", "radius"]
 

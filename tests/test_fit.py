@@ -248,3 +248,19 @@ def test_bad_input_is_a_fit_error(kwargs, message):
     kind, poses = args.pop("kind"), args.pop("poses")
     with pytest.raises(FitError, match=message):
         fit_constraint(kind, poses, **args)
+
+
+def test_pooled_takes_each_keep_their_radius_about_one_centre():
+    """Issue 9, item 5: the keypoint sits on the plug's surface and the grasp changes, so takes
+    of one task have radii a centimetre apart about one pivot."""
+    radii = (0.28, 0.29, 0.27)
+    poses = np.concatenate([sphere_poses(radius=r, seed=k, n=200) for k, r in enumerate(radii)])
+    groups = np.repeat([0, 1, 2], 200)
+    fit = fit_constraint("radius", poses, groups=groups)
+    np.testing.assert_allclose(fit.per_demo["radius"], radii, atol=0.002)
+    assert float(fit.params["radius"]) == pytest.approx(np.mean(radii), abs=0.002)
+    assert np.linalg.norm(fit.params["center"] - CENTER) < 0.005 and fit.in_region("center", CENTER)
+    assert fit.rms < 0.0012 and "radius per demonstration" in fit.solver
+    assert fit.to_dict()["per_demo"]["radius"] == pytest.approx(fit.per_demo["radius"].tolist())
+    one = fit_constraint("radius", poses, groups=groups, per_demo=False)
+    assert one.per_demo == {} and one.rms > 0.005

@@ -52,6 +52,20 @@ def test_round_trip(tmp_path):
     assert not list(tmp_path.glob(".*tmp"))
 
 
+def test_version_1_files_load_and_per_demo_radii_round_trip(tmp_path):
+    model = small_model()
+    model.save(tmp_path / "m.json")
+    data = json.loads((tmp_path / "m.json").read_text())
+    assert data["version"] == 2
+    data["version"] = 1
+    (tmp_path / "v1.json").write_text(json.dumps(data))
+    assert TaskModel.load(tmp_path / "v1.json").mode_names == ["free_space", "radius_1"]
+    data["version"] = 2
+    data["modes"][1]["fit"]["per_demo"] = {"radius": [0.27, 0.29]}
+    (tmp_path / "v2.json").write_text(json.dumps(data))
+    assert TaskModel.load(tmp_path / "v2.json").modes[1].fit["per_demo"] == {"radius": [0.27, 0.29]}
+
+
 def write(tmp_path, data):
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
@@ -62,7 +76,15 @@ def write(tmp_path, data):
     ("edit", "match"),
     [
         (lambda d: d.update(format="other"), r"bad.json: field 'format': expected 'contactlearn.task'"),
-        (lambda d: d.update(version=2), r"field 'version': 2 is newer"),
+        (lambda d: d.update(version=3), r"field 'version': 3 is newer"),
+        (
+            lambda d: d["modes"][1]["fit"].update(per_demo={"center": [0.1, 0.2]}),
+            r"'modes\[1\].fit.per_demo.center': no per-demonstration 'center' in a 'radius' \(has radius\)",
+        ),
+        (
+            lambda d: d["modes"][1]["fit"].update(per_demo={"radius": [0.28]}),
+            r"'modes\[1\].fit.per_demo.radius': expected two or more lengths >= 0",
+        ),
         (
             lambda d: d["modes"][1]["constraint"].update(type="spring"),
             r"field 'modes\[1\].constraint.type': expected one of",

@@ -81,3 +81,14 @@ def test_a_smooth_free_approach_is_not_split_off_as_a_contact(seed):
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
     labels = result.demos[0].segmentation.labels
     assert np.mean(labels == synthetic.demo.labels[result.demos[0].poses.kept]) > 0.9
+
+
+def test_takes_whose_radii_differ_pool_to_a_radius():
+    """Three takes with radii 1 cm apart: one radius for all misses by 8 mm and was 'free';
+    each take's own radius about the shared pivot predicts the held-out frames."""
+    takes = [cable_demo(radii=(0.28 + d,), seed=s) for s, d in enumerate((-0.01, 0.0, 0.01))]
+    result = fit_task([take.demo for take in takes])
+    assert [fit.type for fit in result.fits] == ["free", "radius"]
+    np.testing.assert_allclose(result.fits[1].per_demo["radius"], [0.27, 0.28, 0.29], atol=0.003)
+    assert np.linalg.norm(result.fits[1].params["center"] - takes[0].truth[1]["center"]) < 0.005
+    assert result.model.modes[1].fit["per_demo"]["radius"] == pytest.approx(result.fits[1].per_demo["radius"])

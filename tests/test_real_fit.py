@@ -172,12 +172,7 @@ def test_selection_on_stored_labels(data_dir, name, expected):
 POOLED_SELECTION = [
     pytest.param(PLUG, ["free", "radius"], id="plug_1-3"),
     pytest.param(PLUG_LESS, ["free", "radius"], id="plug_less_1-3"),
-    pytest.param(
-        THREADING,
-        ["free", "radius", "radius"],
-        id="plug_threading_1-2",
-        marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm"),
-    ),  # fmt: skip
+    pytest.param(THREADING, ["free", "radius", "radius"], id="plug_threading_1-2"),
     pytest.param(RAKE[:5], ["free", "line_on_plane"], id="rake_1-5"),
     pytest.param(RAKE[5:], ["free", "line_on_plane"], id="rake_take2_1-3"),
     pytest.param(

@@ -44,7 +44,13 @@ SESSIONS: dict[str, tuple[str, ...]] = {
     "plug_less": ("plug_less_1", "plug_less_2", "plug_less_3"),
     "plug_threading": ("plug_threading_1", "plug_threading_2"),
     "rake_1-5": ("rake_1", "rake_2", "rake_3", "rake_4", "rake_5"),
-    "rake_take2": ("rake_take2_1", "rake_take2_2", "rake_take2_3", "rake_take2_hinge_1", "rake_take2_hinge_2"),
+    "rake_take2": (
+        "rake_take2_1",
+        "rake_take2_2",
+        "rake_take2_3",
+        "rake_take2_hinge_1",
+        "rake_take2_hinge_2",
+    ),
 }
 _TYPES = {
     "plug": ("free", "radius"),
@@ -54,7 +60,9 @@ _TYPES = {
 }
 #: file -> the modes (their types, in time order) the data's notes give.
 EXPECTED: dict[str, tuple[str, ...]] = {
-    name: _TYPES.get(session, ("free", "line_on_plane", "hinge") if "hinge" in name else ("free", "line_on_plane"))
+    name: _TYPES.get(
+        session, ("free", "line_on_plane", "hinge") if "hinge" in name else ("free", "line_on_plane")
+    )
     for session, names in SESSIONS.items()
     for name in names
 }
@@ -85,7 +93,9 @@ class FileCandidates:
         if right not in self.costs or not np.isfinite(self.costs[right]):
             return (np.inf, 0.0)
         c = self.costs[right]
-        low = max([(c - v) / ((m - right) * self.unit) for m, v in self.costs.items() if m > right], default=0.0)
+        low = max(
+            [(c - v) / ((m - right) * self.unit) for m, v in self.costs.items() if m > right], default=0.0
+        )
         high = min([(v - c) / ((right - m) * self.unit) for m, v in self.costs.items() if m < right],
                    default=np.inf)  # fmt: skip
         return (max(low, 0.0), high)
@@ -95,7 +105,9 @@ class FileCandidates:
         if count not in self._types:
             kind, labels, keypoints = self.poses.pose_kind, self.labels[count], self.poses.reference
             self._types[count] = tuple(
-                select_constraint(self.poses.poses[labels == mode], pose_kind=kind, keypoints=keypoints)[0].type
+                select_constraint(self.poses.poses[labels == mode], pose_kind=kind, keypoints=keypoints)[
+                    0
+                ].type
                 for mode in range(count)
             )
         return self._types[count]
@@ -207,10 +219,12 @@ def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997
 
     kind, keypoints = f.poses.pose_kind, f.poses.reference
     in_stage = f.reference == stage
-    cls = get_constraint(select_constraint(f.poses.poses[in_stage], pose_kind=kind, keypoints=keypoints)[0].type)
+    cls = get_constraint(
+        select_constraint(f.poses.poses[in_stage], pose_kind=kind, keypoints=keypoints)[0].type
+    )
     frames = Frames(f.t, f.poses.poses, keypoints, np.ones(len(f.t)), 6 if kind == "pose" else 3, kind,
                     0.003, 0.0, 10, 0.5)  # fmt: skip
-    params, _ = robust_params(cls, in_stage, in_stage, frames)
+    (params,), _ = robust_params(cls, [in_stage], [in_stage], [frames])
     distances = constraint_distances(cls, params, f.poses.poses)
     rows = max(cls.n_rows, 1)
     noise = np.sqrt(np.median(distances[in_stage] ** 2) * rows / chi2_quantile(0.5, rows))
@@ -272,7 +286,9 @@ def add_scatter(demo: Demonstration, rms: float, *, seed: int = 0, correlation: 
     return Demonstration(demo.t, demo.keypoints + smooth[:, None], demo.labels, demo.source)
 
 
-def with_glitches(demo: Demonstration, *, seed: int = 0, repeats: float = 0.1, zeros: int = 3) -> Demonstration:
+def with_glitches(
+    demo: Demonstration, *, seed: int = 0, repeats: float = 0.1, zeros: int = 3
+) -> Demonstration:
     """The demonstration's rows with a ``repeats`` share of frames sent twice, ``zeros`` frames
     with a keypoint at (0, 0, 0) and one coordinate of 1e12, read back through the hygiene step."""
     rng = np.random.default_rng(seed)

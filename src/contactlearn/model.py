@@ -1,6 +1,8 @@
 """The task model: one fitted constraint and one demonstrated trajectory per contact mode.
 
-Stored as versioned JSON (``"format": "contactlearn.task"``, ``"version": 1``), never pickle.
+Stored as versioned JSON (``"format": "contactlearn.task"``, ``"version": 2``), never pickle.
+Version 2 adds ``fit.per_demo`` (each pooled demonstration's own value of a nuisance parameter,
+a radius per take); version 1 files load as they are.
 Loading checks every field and raises :class:`~contactlearn.errors.ModelFormatError` naming the
 file and the field.
 """
@@ -25,7 +27,7 @@ from .geometry import check_poses
 from .keypoints import PoseKind
 
 FORMAT = "contactlearn.task"
-VERSION = 1
+VERSION = 2
 
 #: The paper's online settings for the cable task, used when a model states none.
 DEFAULT_MONITOR = {"force_threshold": 6.0, "window": 8}
@@ -228,6 +230,19 @@ def _fit_from_dict(fit: dict[str, Any], cls: type[Constraint], reader: _Reader, 
             out[key] = reader.checked(checks.count, value, f"{where}.{key}")
         elif kind == "length":
             out[key] = reader.checked(checks.non_negative, value, f"{where}.{key}")
+    per_demo = reader.mapping(fit, "per_demo", where=where, required=False)
+    for key, value in per_demo.items():
+        if key not in cls.nuisance:
+            has = ", ".join(cls.nuisance) or "none"
+            reader.fail(
+                f"{where}.per_demo.{key}", f"no per-demonstration '{key}' in a '{cls.type}' (has {has})"
+            )
+        values = reader.array(value, f"{where}.per_demo.{key}", (-1,))
+        if len(values) < 2 or np.any(values < 0):
+            reader.fail(
+                f"{where}.per_demo.{key}", "expected two or more lengths >= 0 [m], one per demonstration"
+            )
+        out["per_demo"] = {**out.get("per_demo", {}), key: values.tolist()}
     covariance = reader.mapping(fit, "covariance", where=where, required=False)
     sizes = {p.name: p.size for p in cls.params}
     for key, value in covariance.items():

@@ -61,6 +61,9 @@ class Constraint(ABC):
     dof_removed: ClassVar[int] = 0
     #: Parameters that can slide without changing h (a gauge freedom) and that :meth:`gauge` pins.
     gauge_params: ClassVar[tuple[str, ...]] = ()
+    #: Scalar parameters that may differ between demonstrations of one task while the rest of
+    #: the geometry is shared (a cable's effective length changes with the grasp).
+    nuisance: ClassVar[tuple[str, ...]] = ()
     #: Pairs of points that must differ (two points of one line or axis).
     distinct_pairs: ClassVar[tuple[tuple[str, str], ...]] = ()
 
@@ -102,6 +105,18 @@ class Constraint(ABC):
     @abstractmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
         """Closed-form start: poses (N, 4, 4) object in base [m]; keypoints (K, 3) object frame."""
+
+    @classmethod
+    def initial_guess_grouped(cls, poses: Array, groups: Array, n_groups: int,
+                              keypoints: Array | None = None) -> list[Params]:  # fmt: skip
+        """Closed-form start for several demonstrations, one parameter set per group 0 ..
+        ``n_groups - 1``: the ``nuisance`` parameters per group, the rest shared (here all
+        shared: :meth:`initial_guess` of all the frames).
+
+        poses (N, 4, 4) object in base [m]; groups (N,) int, the demonstration of each frame.
+        """
+        params = cls.initial_guess(poses, keypoints)
+        return [dict(params) for _ in range(n_groups)]
 
     # --- derived, shared by all types -------------------------------------------------------
 

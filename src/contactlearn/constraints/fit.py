@@ -99,6 +99,9 @@ class ConstraintFit:
     inliers: np.ndarray = field(repr=False)
     #: Robust white-noise scale of the residual [m] (high-pass part), used by the selection.
     noise: float = 0.0
+    #: Each demonstration's own value (G,) of the type's nuisance parameter, by name, when
+    #: several were pooled (a cable's effective radius per take); ``params`` holds their mean.
+    per_demo: dict[str, np.ndarray] = field(default_factory=dict)
 
     def residuals(self, poses: ArrayLike) -> Array:
         """Per-frame residual norm (N,) [m] for poses (N, 4, 4) object in base."""
@@ -158,6 +161,11 @@ class ConstraintFit:
             "covariance": {k: np.atleast_2d(v).tolist() for k, v in self.covariance.items()},
             "determined": self.determined,
             "advice": self.advice,
+            **(
+                {"per_demo": {k: np.asarray(v).tolist() for k, v in self.per_demo.items()}}
+                if self.per_demo
+                else {}
+            ),
         }
 
 
@@ -171,6 +179,7 @@ def fit_constraint(
     random_state: int = 0,
     polish: bool = True,
     uncertainty: bool = True,
+    per_demo: bool = True,
 ) -> ConstraintFit:
     """Fit constraint type ``kind`` to the frames of one mode.
 
@@ -185,6 +194,8 @@ def fit_constraint(
     polish : run the IPOPT problem (H-infinity slack) after the Gauss-Newton trimming rounds;
         False is a quick screening fit (the type selection uses it for every candidate)
     uncertainty : compute the covariance and ``determined`` (False: empty, not determined)
+    per_demo : with several ``groups``, give each demonstration its own value of the type's
+        ``nuisance`` parameter (a radius per take about one shared centre; Gauss-Newton only)
 
     Returns
     -------
@@ -207,13 +218,21 @@ def fit_constraint(
     kp = None if keypoints is None else np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
     model = _model(cls, tuple(sorted(known_values)))
     _check_motion(kind, poses, kp, groups)
-    theta, inliers, stats = _trimmed_fit(model, poses, kp, known_values, polish)
-    _check_regular(kind, model, theta, pose_columns(poses[inliers]))
+    theta, inliers, stats, grouping = _trimmed_fit(model, poses, kp, known_values, polish, groups, per_demo)
+    columns = pose_columns(poses)
+    _check_regular(kind, model, theta, columns[:, inliers])
+    per_demo, offsets = {}, None
+    if grouping is not None:
+        theta, offsets = _centred(model, theta, columns, inliers.astype(float), grouping)
+        per_demo = {grouping.name: theta[model.free_index[grouping.index]] + offsets}
     params = cls.canonical(cls.unflatten(theta))
     theta = cls.flatten(params)
-    norms = np.linalg.norm(cls.residuals(params, poses), axis=1)
+    rows = cls.residuals(params, poses)
+    norms = np.linalg.norm(rows if grouping is None else grouping.shifted(rows, offsets), axis=1)
     if uncertainty:
-        covariance, noise = _covariance(model, theta, poses[inliers], groups[inliers], random_state)
+        inside = None if grouping is None else grouping.subset(inliers)
+        covariance, noise = _covariance(model, theta, poses[inliers], groups[inliers], random_state, inside,
+                                        offsets)  # fmt: skip
         determined, advice = _judge(cls, covariance)
     else:
         covariance, noise, determined, advice = {}, 0.0, False, "uncertainty not computed"
@@ -231,6 +250,7 @@ def fit_constraint(
         advice=advice,
         inliers=inliers,
         noise=noise,
+        per_demo=per_demo,
     )
 
 
@@ -348,10 +368,109 @@ def _residual_map(cls: type[Constraint], n: int) -> ca.Function:
     return cls.residual_function().map(n)
 
 
-def _norms(cls: type[Constraint], theta: Array, columns: Array) -> Array:
-    """Per-frame residual norms (N,) [m] for pose columns (12, N)."""
-    rows = _residual_map(cls, columns.shape[1])(theta, columns)
-    return np.linalg.norm(np.asarray(rows), axis=0)
+def _norms(cls: type[Constraint], theta: Array, columns: Array, grouping: _Grouping | None = None,
+           weights: Array | None = None) -> Array:  # fmt: skip
+    """Per-frame residual norms (N,) [m] for pose columns (12, N); with a ``grouping``, of the
+    residuals with each demonstration's offset (:func:`_offsets` from the ``weights``)."""
+    rows = np.asarray(_residual_map(cls, columns.shape[1])(theta, columns)).T
+    if grouping is not None:
+        rows = grouping.shifted(
+            rows, _offsets(rows, np.ones(len(rows)) if weights is None else weights, grouping)
+        )
+    return np.linalg.norm(rows, axis=1)
+
+
+@dataclass(frozen=True)
+class _Grouping:
+    """One geometry for several demonstrations, one parameter offset per demonstration.
+
+    The type's ``nuisance`` parameter enters every row of h additively (a radius, a plane
+    offset), so a demonstration's own value shifts its residual rows by ``sign * offset``.
+    """
+
+    name: str
+    index: int  # position of the parameter among the fitted ones
+    sign: Array  # (m,) dh / d parameter, the same for every frame (offsets are in its unit)
+    groups: Array  # (N,) int 0 .. n_groups - 1, the demonstration of each frame
+    n_groups: int
+
+    def shifted(self, rows: Array, offsets: Array) -> Array:
+        """Residual rows (N, m) with each frame's demonstration offset added."""
+        return rows + offsets[self.groups][:, None] * self.sign[None]
+
+    def subset(self, mask: Array) -> _Grouping:
+        return _Grouping(self.name, self.index, self.sign, self.groups[mask], self.n_groups)
+
+
+def _grouping(model: _Model, theta: Array, columns: Array, groups: Array) -> _Grouping | None:
+    """The per-demonstration offsets of the type's nuisance parameter, if it has one, it is
+    fitted (not known) and there are several demonstrations."""
+    cls, n_groups = model.cls, int(groups.max()) + 1
+    names = [p.name for p in cls.params]
+    if not cls.nuisance or n_groups < 2 or cls.nuisance[0] in model.known:
+        return None
+    start = sum(p.size for p in cls.params[: names.index(cls.nuisance[0])])
+    index = int(np.flatnonzero(model.free_index == start)[0])
+    _, J = _linearize(model, theta, columns[:, :1])
+    return _Grouping(cls.nuisance[0], index, J[0, :, index], groups, n_groups)
+
+
+def _offsets(rows: Array, weights: Array, grouping: _Grouping) -> Array:
+    """(G,) the least-squares offset of each demonstration for residual rows (N, m) (0 for a
+    demonstration without weighted frames)."""
+    s = grouping.sign
+    along = rows @ s / float(s @ s)  # each frame's residual along the offset direction
+    total = np.bincount(grouping.groups, weights=weights, minlength=grouping.n_groups)
+    mean = np.bincount(grouping.groups, weights=weights * along, minlength=grouping.n_groups)
+    return -np.divide(mean, total, out=np.zeros(grouping.n_groups), where=total > 0)
+
+
+def _centred(model: _Model, theta: Array, columns: Array, weights: Array, grouping: _Grouping
+             ) -> tuple[Array, Array]:  # fmt: skip
+    """theta with the nuisance parameter at the demonstrations' weighted mean, and each
+    demonstration's offset from it (G,)."""
+    rows = np.asarray(_residual_map(model.cls, columns.shape[1])(theta, columns)).T
+    offsets = _offsets(rows, weights, grouping)
+    total = np.bincount(grouping.groups, weights=weights, minlength=grouping.n_groups)
+    mean = float(np.sum(offsets * total) / max(total.sum(), 1e-300))
+    theta = theta.copy()
+    theta[model.free_index[grouping.index]] += mean
+    return theta, offsets - mean
+
+
+def _grouped_sums(model: _Model, theta: Array, columns: Array, weights: Array,
+                  grouping: _Grouping) -> tuple[float, Array, Array]:  # fmt: skip
+    """``sum w |r|^2``, ``sum w Jr^T r`` and ``sum w Jr^T Jr`` over the fitted parameters, for
+    the residuals ``r`` with each demonstration's best offset (variable projection: the offsets
+    are eliminated, their effect on the Jacobian ``Jr`` included)."""
+    h, J = _linearize(model, theta, columns)
+    s = grouping.sign
+    r = grouping.shifted(h, _offsets(h, weights, grouping))
+    along = np.einsum("m,nmf->nf", s, J) / float(s @ s)  # (N, F)
+    total = np.bincount(grouping.groups, weights=weights, minlength=grouping.n_groups)
+    mean = np.stack([np.bincount(grouping.groups, weights=weights * along[:, f], minlength=grouping.n_groups)
+                     for f in range(J.shape[2])], axis=1)  # fmt: skip
+    mean /= np.where(total > 0, total, 1.0)[:, None]
+    Jr = J - s[None, :, None] * mean[grouping.groups][:, None, :]
+    cost = float(np.sum(weights * np.sum(r**2, axis=1)))
+    hessian = np.einsum("n,nmf,nmg->fg", weights, Jr, Jr)
+    hessian[grouping.index, grouping.index] += weights.sum()  # the offsets hold the parameter's level
+    return cost, np.einsum("n,nmf,nm->f", weights, Jr, r), hessian
+
+
+def grouped_values(fit_params: Params, kind: str, poses: ArrayLike, groups: ArrayLike) -> Array | None:
+    """(G,) each demonstration's own value of the type's nuisance parameter (radius per take),
+    from the frames (N, 4, 4) and their demonstrations (N,); None if the type has none."""
+    cls = get_constraint(kind)
+    groups = np.unique(np.asarray(groups), return_inverse=True)[1]
+    if not cls.nuisance or groups.max() < 1:
+        return None
+    model = _model(cls, ())
+    theta = cls.flatten(fit_params)
+    columns = pose_columns(check_poses(poses))
+    grouping = _grouping(model, theta, columns, groups)
+    rows = np.asarray(_residual_map(cls, columns.shape[1])(theta, columns)).T
+    return float(fit_params[grouping.name]) + _offsets(rows, np.ones(len(rows)), grouping)
 
 
 def _check_motion(kind: str, poses: Array, keypoints: Array | None, groups: Array) -> None:
@@ -421,23 +540,31 @@ def _normal_map(cls: type[Constraint], n: int, exact: bool = False) -> ca.Functi
 
 
 def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
-                  steps: int = 30) -> Array:  # fmt: skip
+                  steps: int = 30, grouping: _Grouping | None = None) -> Array:  # fmt: skip
     """Minimize ``sum w |h|^2 + W beta`` s.t. the equality rows, by Gauss-Newton SQP steps.
 
     Each step solves the KKT system of the linearized rows and equality constraints; a step
-    that does not lower the merit (cost + squared equality violation) is halved.
+    that does not lower the merit (cost + squared equality violation) is halved. With a
+    ``grouping``, each demonstration's residuals carry their own offset (eliminated, see
+    :func:`_grouped_sums`).
     """
     total = weights.sum()
     normal = _normal_map(model.cls, columns.shape[1])
     free = model.free_index
 
-    def evaluate(th: Array):
+    def sums(th: Array) -> tuple[float, Array, Array]:
+        if grouping is not None:
+            return _grouped_sums(model, th, columns, weights, grouping)
         cost, grad, hess = normal(th, columns, weights[None, :])
+        return float(cost), np.asarray(grad).ravel()[free], np.asarray(hess)[np.ix_(free, free)]
+
+    def evaluate(th: Array):
+        cost, grad, hess = sums(th)
         eq, A, beta, beta_grad, beta_hess = (np.asarray(x) for x in model.aux(th))
-        value = float(cost) + total * beta.item()
+        value = cost + total * beta.item()
         merit = value + 1e-2 * total * float(np.sum(eq**2))
-        g = 2.0 * np.asarray(grad).ravel()[free] + total * beta_grad.ravel()
-        H = 2.0 * np.asarray(hess)[np.ix_(free, free)] + total * beta_hess
+        g = 2.0 * grad + total * beta_grad.ravel()
+        H = 2.0 * hess + total * beta_hess
         return merit, g, H, eq.ravel(), A
 
     current, g, H, eq, A = evaluate(theta)
@@ -464,25 +591,28 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
 
 
 def held_out_residuals(fit: ConstraintFit, poses: ArrayLike, known: Mapping[str, ArrayLike] | None
-                       = None, *, folds: int = 5) -> Array:  # fmt: skip
+                       = None, *, folds: int = 5, groups: ArrayLike | None = None) -> Array:  # fmt: skip
     """Per-frame residual norms (N,) [m] of all frames, each predicted by a refit without it.
 
     The frames are cut into ``folds`` contiguous blocks; for each block the parameters are
     refitted on the other blocks' inliers (Gauss-Newton from ``fit``, same known parameters and
-    gauge) and the block's residuals are evaluated -- outliers included, so a type that fits
-    only a minority of the frames predicts the rest badly. Used by the type selection.
+    gauge; with ``groups``, each demonstration's own nuisance value, see :class:`_Grouping`) and
+    the block's residuals are evaluated -- outliers included, so a type that fits only a
+    minority of the frames predicts the rest badly. Used by the type selection.
     """
     cls = get_constraint(fit.type)
     model = _model(cls, tuple(sorted(check_known(cls, known))))
     columns = pose_columns(check_poses(poses))
     theta = cls.flatten(fit.params)
+    grouping = _grouping(model, theta, columns, _check_groups(groups, columns.shape[1], fit.type))
+    grouping = grouping if fit.per_demo else None  # as the fit was made
     edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)
     out = []
     for start, stop in zip(edges[:-1], edges[1:], strict=True):
         weights = fit.inliers.astype(float)
         weights[start:stop] = 0.0
-        refit = _gauss_newton(model, theta, columns, weights, steps=5)
-        out.append(_norms(cls, refit, columns[:, start:stop]))
+        refit = _gauss_newton(model, theta, columns, weights, steps=5, grouping=grouping)
+        out.append(_norms(cls, refit, columns, grouping, weights)[start:stop])
     return np.concatenate(out)
 
 
@@ -494,27 +624,32 @@ def _robust_scale(norms: Array, n_rows: int, quantile: float = 0.5) -> float:
     return max(float(np.quantile(norms, quantile)) / chi_quantile(quantile, n_rows), 1e-7)
 
 
-def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params,
-                 polish: bool) -> tuple[Array, Array, dict]:  # fmt: skip
+def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Params, polish: bool,
+                 groups: Array, per_demo: bool = True
+                 ) -> tuple[Array, Array, dict, _Grouping | None]:  # fmt: skip
     """Trimmed fit: best-half start, Gauss-Newton trimming rounds, then IPOPT if ``polish``.
 
     The first inlier set keeps frames within the cutoff of a scale from the 25 % quantile of the
-    residuals (robust to up to 75 % outliers); later rounds use the inliers' median.
+    residuals (robust to up to 75 % outliers); later rounds use the inliers' median. With
+    several demonstrations and a type with a ``nuisance`` parameter, each demonstration has its
+    own value of it (:class:`_Grouping`), fitted by Gauss-Newton alone (no IPOPT polish).
     """
     cls = model.cls
     columns = pose_columns(poses)
     cutoff = chi_quantile(TRIM_PROBABILITY, cls.n_rows)
-    theta = _guess(cls, poses, keypoints, known)
-    norms = _norms(cls, theta, columns)
+    theta = _guess(cls, poses, keypoints, known, groups)
+    grouping = _grouping(model, theta, columns, groups) if per_demo else None
+    norms = _norms(cls, theta, columns, grouping)
     half = norms <= np.median(norms)
     if half.sum() >= MIN_FRAMES:
-        theta = _guess(cls, poses[half], keypoints, known)
-        norms = _norms(cls, theta, columns)
+        theta = _guess(cls, poses[half], keypoints, known, groups[half])
+        norms = _norms(cls, theta, columns, grouping)
     inliers = norms <= cutoff * _robust_scale(norms, cls.n_rows, 0.25)
-    stats = {"success": True, "return_status": "gauss_newton", "iter_count": 0}
-    for _ in range(2 if polish else 1):
-        theta, inliers, norms = _trim_rounds(model, theta, columns, inliers, cutoff)
-        if not polish:
+    status = "gauss_newton" if grouping is None else f"gauss_newton, {grouping.name} per demonstration"
+    stats = {"success": True, "return_status": status, "iter_count": 0}
+    for _ in range(2 if polish and grouping is None else 1):
+        theta, inliers, norms = _trim_rounds(model, theta, columns, inliers, cutoff, grouping)
+        if not polish or grouping is not None:
             break
         scale = _robust_scale(norms[inliers], cls.n_rows)
         theta, stats = _polish(model, theta, columns, inliers.astype(float), scale, stats)
@@ -523,15 +658,16 @@ def _trimmed_fit(model: _Model, poses: Array, keypoints: Array | None, known: Pa
         if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
         inliers = new
-    return theta, inliers, stats
+    return theta, inliers, stats, grouping
 
 
-def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cutoff: float
-                 ) -> tuple[Array, Array, Array]:  # fmt: skip
+def _trim_rounds(model: _Model, theta: Array, columns: Array, inliers: Array, cutoff: float,
+                 grouping: _Grouping | None = None) -> tuple[Array, Array, Array]:  # fmt: skip
     """Gauss-Newton on the inliers, re-select inliers, until the set is stable (<= 6 rounds)."""
     for _ in range(6):
-        theta = _gauss_newton(model, theta, columns, inliers.astype(float))
-        norms = _norms(model.cls, theta, columns)
+        weights = inliers.astype(float)
+        theta = _gauss_newton(model, theta, columns, weights, grouping=grouping)
+        norms = _norms(model.cls, theta, columns, grouping, weights)
         new = norms <= cutoff * _robust_scale(norms[inliers], model.cls.n_rows)
         if new.sum() < MIN_FRAMES or _settled(new, inliers):
             break
@@ -544,8 +680,14 @@ def _settled(new: Array, old: Array) -> bool:
     return int(np.sum(new != old)) <= 0.002 * len(new)
 
 
-def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params) -> Array:
-    guess = cls.initial_guess(poses, keypoints)
+def _guess(cls: type[Constraint], poses: Array, keypoints: Array | None, known: Params,
+           groups: Array) -> Array:  # fmt: skip
+    """Closed-form start; with several demonstrations, their mean nuisance value."""
+    n_groups = int(groups.max()) + 1
+    guesses = cls.initial_guess_grouped(poses, groups, n_groups, keypoints)
+    guess = dict(guesses[0])
+    for name in cls.nuisance:
+        guess[name] = np.mean([g[name] for g in guesses], axis=0)
     return cls.flatten({**guess, **known})
 
 
@@ -731,8 +873,9 @@ def _white_and_smooth(h: Array, groups: Array) -> tuple[float, float]:
     return white, max(total - white * (1.0 + margin), 0.0)
 
 
-def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
-                random_state: int) -> tuple[dict[str, Array], float]:  # fmt: skip
+def _covariance(model: _Model, theta: Array, poses: Array, groups: Array, random_state: int,
+                grouping: _Grouping | None = None, offsets: Array | None = None
+                ) -> tuple[dict[str, Array], float]:  # fmt: skip
     """Covariance per fitted parameter, and the white-noise scale of the residual [m].
 
     ``C = C_boot + C_sys``. ``C_boot``: covariance of linearized (one Gauss-Newton step) refits
@@ -740,12 +883,17 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     autocorrelation time; demos resampled as clusters when there are several). ``C_sys``: the
     residual's smooth-in-time part (variance ``s2``) may be model or calibration error that
     averaging frames does not remove, so it is propagated as ``s2 (J^T J)^-1 N / G`` -- one
-    independent realization per demo (G demos).
+    independent realization per demo (G demos). With a ``grouping``, the demonstrations'
+    ``offsets`` (mean 0 over the frames) are fitted along: the covariance is that of the shared
+    parameters, the nuisance one at the demonstrations' mean.
     """
     cls = model.cls
     columns = pose_columns(poses)
     Z = _constraint_basis(model, theta)
     h, J = _linearize(model, theta, columns)
+    n_free = J.shape[2]
+    if grouping is not None:
+        h, J, Z = _with_offsets(h, J, Z, grouping, offsets)
     white, smooth = _white_and_smooth(h, groups)
     Jz = J @ Z
     info = np.einsum("nmi,nmj->ij", Jz, Jz)
@@ -761,7 +909,7 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
     g = weights @ np.einsum("nmi,nm->ni", Jz, h)
     steps = -np.einsum("bij,bj->bi", np.linalg.pinv(H), g) @ Z.T
     c_boot = np.atleast_2d(np.cov(steps.T))
-    total = c_boot + c_sys
+    total = (c_boot + c_sys)[:n_free, :n_free]
     if not model.known and cls.to_chart(cls.unflatten(theta), poses) is not None:
         total = _through_chart(cls, theta, poses, total, rng)
     out: dict[str, Array] = {}
@@ -772,6 +920,20 @@ def _covariance(model: _Model, theta: Array, poses: Array, groups: Array,
         out[param.name] = total[start : start + param.size, start : start + param.size]
         start += param.size
     return out, float(np.sqrt(white))
+
+
+def _with_offsets(h: Array, J: Array, Z: Array, grouping: _Grouping, offsets: Array
+                  ) -> tuple[Array, Array, Array]:  # fmt: skip
+    """Residuals with each demonstration's offset, the Jacobian (N, m, F + G) with a column per
+    offset, and a basis of steps that keep the unit-norm and gauge rows and the offsets' mean
+    over the frames at 0."""
+    n, G = len(h), grouping.n_groups
+    S = np.zeros((n, h.shape[1], G))
+    S[np.arange(n), :, grouping.groups] = grouping.sign[None]
+    count = np.bincount(grouping.groups, minlength=G).astype(np.float64)
+    mean_free = np.linalg.svd(count[None])[2][1:].T  # (G, G - 1): offsets of weighted mean 0
+    basis = np.block([[Z, np.zeros((Z.shape[0], G - 1))], [np.zeros((G, Z.shape[1])), mean_free]])
+    return grouping.shifted(h, offsets), np.concatenate([J, S], axis=2), basis
 
 
 def _through_chart(cls: type[Constraint], theta: Array, poses: Array, cov: Array,

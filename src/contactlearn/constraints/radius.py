@@ -19,6 +19,7 @@ class Radius(Constraint):
     n_rows = 1
     uses_orientation = False
     dof_removed = 1
+    nuisance = ("radius",)
 
     @staticmethod
     def h(theta, R, p):
@@ -56,10 +57,20 @@ class Radius(Constraint):
     @classmethod
     def initial_guess(cls, poses: Array, keypoints: Array | None = None) -> Params:
         """Algebraic sphere fit: ``|p|^2 = 2 c.p + (r^2 - |c|^2)``, linear least squares."""
+        return cls.initial_guess_grouped(poses, np.zeros(len(poses), dtype=int), 1)[0]
+
+    @classmethod
+    def initial_guess_grouped(cls, poses: Array, groups: Array, n_groups: int,
+                              keypoints: Array | None = None) -> list[Params]:  # fmt: skip
+        """Algebraic spheres about one centre, a radius per group:
+        ``|p|^2 = 2 c.p + (r_g^2 - |c|^2)``, linear least squares (a group without frames gets
+        the mean of the others' ``r_g^2 - |c|^2``)."""
         p = poses[:, :3, 3]
-        A = np.column_stack([2.0 * p, np.ones(len(p))])
-        b = np.sum(p**2, axis=1)
-        sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+        present = np.unique(groups)
+        A = np.column_stack([2.0 * p, (groups[:, None] == present[None]).astype(np.float64)])
+        sol, *_ = np.linalg.lstsq(A, np.sum(p**2, axis=1), rcond=None)
         center = sol[:3]
-        radius = np.sqrt(max(sol[3] + center @ center, 1e-12))
-        return {"center": center, "radius": np.asarray(radius)}
+        offsets = np.full(n_groups, float(np.mean(sol[3:])))
+        offsets[present] = sol[3:]
+        radii = np.sqrt(np.maximum(offsets + center @ center, 1e-12))
+        return [{"center": center, "radius": np.asarray(r)} for r in radii]

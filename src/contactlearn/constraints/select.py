@@ -105,12 +105,13 @@ def select_constraint(
     held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
             for name in names if get_constraint(name).n_rows}  # fmt: skip
     track_noise = white_noise(point_tracks(poses, kp), demo_of)
-    noise = min([track_noise] + [n for _, n in held.values()])
+    noise = min([track_noise] + [n for _, n, _ in held.values()])
     sigma = max(noise, tolerance / HOLD_SCORE)
     scores = {name: held[name][0] / sigma if name in held else HOLD_SCORE for name in names}
     chosen = _choose(names, scores, floor=track_noise / sigma)
+    per_demo = chosen in held and held[chosen][2]
     fit = fit_constraint(chosen, poses, keypoints=kp, known=_known_for(chosen, known, pose_kind),
-                         groups=groups, random_state=random_state)  # fmt: skip
+                         groups=groups, random_state=random_state, per_demo=per_demo)  # fmt: skip
     return fit, scores
 
 
@@ -145,24 +146,33 @@ def _choose(names: list[str], scores: dict[str, float], floor: float = 0.0) -> s
 
 
 def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
-              groups: Array) -> tuple[float, float]:  # fmt: skip
-    """Held-out residual scale per row and the white noise of the residual rows, [m] each.
+              groups: Array) -> tuple[float, float, bool]:  # fmt: skip
+    """Held-out residual scale per row and the white noise of the residual rows, [m] each, and
+    whether each demonstration's own nuisance value (a radius per take) predicts better.
 
-    A fit singular on these frames, or whose contact is off the object (:func:`~.base.on_object`),
-    gets an infinite scale: it explains nothing.
+    With several demonstrations, a type with a ``nuisance`` parameter is tried both with one
+    value for all and with one per demonstration; the one that predicts its held-out frames
+    better is kept (extra parameters that the data do not need predict worse). A fit singular
+    on these frames, or whose contact is off the object (:func:`~.base.on_object`), gets an
+    infinite scale: it explains nothing.
     """
     cls = get_constraint(name)
-    try:
-        screen = fit_constraint(name, poses, keypoints=keypoints, known=known, polish=False,
-                                uncertainty=False)  # fmt: skip
-    except FitError:
-        return float("inf"), 1.0
-    if not on_object(cls, screen.params, keypoints):  # a contact the object never touched
-        return float("inf"), 1.0
-    held_out = held_out_residuals(screen, poses, known, folds=FOLDS)
-    quantile = np.quantile(held_out, SCORE_QUANTILE)
-    scale = quantile / chi_quantile(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows)
-    return float(scale), white_noise(cls.residuals(screen.params, poses), groups)
+    variants = [False, True] if cls.nuisance and len(np.unique(groups)) > 1 else [False]
+    best = (float("inf"), 1.0, False)
+    for per_demo in variants:
+        try:
+            screen = fit_constraint(name, poses, keypoints=keypoints, known=known, groups=groups,
+                                    polish=False, uncertainty=False, per_demo=per_demo)  # fmt: skip
+        except FitError:
+            continue
+        if not on_object(cls, screen.params, keypoints):  # a contact the object never touched
+            continue
+        held_out = held_out_residuals(screen, poses, known, folds=FOLDS, groups=groups)
+        quantile = np.quantile(held_out, SCORE_QUANTILE)
+        scale = float(quantile / chi_quantile(SCORE_QUANTILE, cls.n_rows) / np.sqrt(cls.n_rows))
+        if scale < best[0]:
+            best = (scale, white_noise(cls.residuals(screen.params, poses), groups), bool(screen.per_demo))
+    return best
 
 
 def _check_candidate(name: str, pose_kind: str) -> None:

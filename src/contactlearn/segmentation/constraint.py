@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -141,21 +140,23 @@ class ConstraintSegmenter(Settings):
         """
         self._check_settings()
         tracks = as_tracks(X)
-        frames = [self._frames(track) for track in tracks]
-        results = [self._candidates(f, track) for f, track in zip(frames, tracks, strict=True)]
-        counts = sorted(set.intersection(*(set(r) for r in results)))
+        task = [self._frames(track) for track in tracks]
+        coarse = [self._coarse(frames, track) for frames, track in zip(task, tracks, strict=True)]
+        counts = sorted(set.intersection(*(set(labels) for labels, _ in coarse)))
         if not counts:
             msg = "segment: the demonstrations hold no common number of modes"
             raise FitError(msg)
-        self.scores_ = {m: float(sum(r[m].score for r in results)) for m in counts}
+        types = self._candidate_types(tracks[0])
+        cells = [cell for _, cell in coarse]
+        results = {m: self._refine([labels[m] for labels, _ in coarse], task, types, cells) for m in counts}
+        self.scores_ = {m: result.score for m, result in results.items()}
         self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
-        best = [r[self.n_modes_] for r in results]
+        best = results[self.n_modes_]
         rules = BoundaryRules(self.approach_time, self.noise_factor, self.noise_floor, self.break_time,
                               self.min_motion)  # fmt: skip
-        self.labels_ = [place_boundaries(b.labels, b.types, f, rules)
-                        for b, f in zip(best, frames, strict=True)]  # fmt: skip
-        per_mode = zip(*(b.types for b in best), strict=True)
-        self.constraint_types_ = [Counter(types).most_common(1)[0][0] for types in per_mode]
+        self.labels_ = [place_boundaries(labels, best.types, frames, rules)
+                        for labels, frames in zip(best.labels, task, strict=True)]  # fmt: skip
+        self.constraint_types_ = best.types
         self.weights_ = [np.eye(self.n_modes_)[labels] for labels in self.labels_]
         return self
 
@@ -194,22 +195,22 @@ class ConstraintSegmenter(Settings):
             max_gap=self.max_gap,
         )
 
-    def _candidates(self, frames: Frames, track: PoseTrack) -> dict[int, _Result]:
-        """The best segmentation of one demonstration for every candidate count, scored."""
+    def _coarse(self, frames: Frames, track: PoseTrack) -> tuple[dict[int, Labels], int]:
+        """The global search's segmentation of one demonstration for every count that fits, and
+        its grid cell [frames]."""
         counts = candidate_counts(self.n_modes, self.max_modes, len(track.t), self.min_frames)
         coarse, cell = changepoint_labels(
             frames.t, frames.poses, frames.evidence, max_modes=max(counts), pose_kind=track.pose_kind,
             keypoints=frames.keypoints, tolerance=self.tolerance, min_duration=self.min_duration,
             min_frames=self.min_frames,
         )  # fmt: skip
-        fitting = [m for m in counts if m in coarse]
+        fitting = {m: coarse[m] for m in counts if m in coarse}
         if not fitting:
             t = frames.t
             msg = (f"segment: poses: {len(t)} frames over {t[-1] - t[0]:.1f} s cannot hold "
                    f"{counts[0]} mode(s) of at least {self.min_duration} s each")  # fmt: skip
             raise FitError(msg)
-        types = self._candidate_types(track)
-        return {m: self._refine(coarse[m], frames, types, cell) for m in fitting}
+        return fitting, cell
 
     def _candidate_types(self, track: PoseTrack) -> list[type[Constraint]]:
         if self.candidates is not None:
@@ -217,30 +218,36 @@ class ConstraintSegmenter(Settings):
         return [cls for cls in CONSTRAINT_TYPES.values()
                 if cls.n_rows and (track.pose_kind == "pose" or not cls.uses_orientation)]  # fmt: skip
 
-    def _refine(self, labels: Labels, frames: Frames, candidates: list[type[Constraint]],
-                cell: int) -> _Result:  # fmt: skip
-        """Per-frame refinement of a coarse segmentation, each boundary within one grid cell.
+    def _refine(self, labels: list[Labels], task: list[Frames], candidates: list[type[Constraint]],
+                cells: list[int]) -> _Result:  # fmt: skip
+        """Per-frame refinement of coarse segmentations of the demonstrations of a task, each
+        boundary within one grid cell.
 
-        Each mode takes the candidate type that describes its motion best; then its robust fit
-        and the exact dynamic program alternate. A refit starts from the frames the previous fit
-        explained, so that a mode grows along its constraint instead of drifting to a
-        compromise with its neighbours.
+        Each mode takes the candidate type that describes its motion in all the demonstrations
+        best, one geometry for all (the type's ``nuisance`` parameters per demonstration); then
+        its robust fit and the exact dynamic program of each demonstration alternate. A refit
+        starts from the frames the previous fit explained, so that a mode grows along its
+        constraint instead of drifting to a compromise with its neighbours.
         """
-        n_modes = int(labels.max()) + 1
-        reachable = _near_modes(labels, cell)
-        fits = [best_fit(candidates, labels == m, frames) for m in range(1, n_modes)]
-        cost = frame_costs(fits, frames)
+        n_modes = int(labels[0].max()) + 1
+        reachable = [_near_modes(lab, cell) for lab, cell in zip(labels, cells, strict=True)]
+        fits = [best_fit(candidates, [lab == m for lab in labels], task) for m in range(1, n_modes)]
+        costs = [frame_costs(fits, frames, d) for d, frames in enumerate(task)]
         for _ in range(self.max_iter):
-            new_labels = contiguous_labels(np.where(reachable, cost, np.inf), self.min_frames, t=frames.t,
-                                           min_duration=self.min_duration)  # fmt: skip
-            if np.array_equal(new_labels, labels):
+            new_labels = [
+                contiguous_labels(np.where(near, cost, np.inf), self.min_frames, t=frames.t,
+                                  min_duration=self.min_duration)
+                for near, cost, frames in zip(reachable, costs, task, strict=True)
+            ]  # fmt: skip
+            if all(np.array_equal(a, b) for a, b in zip(new_labels, labels, strict=True)):
                 break
             labels = new_labels
-            fits = [refit(fit, labels == m, frames) for m, fit in enumerate(fits, 1)]
-            cost = frame_costs(fits, frames)
-        per_mode = self.penalty * mode_penalty(self.min_duration, frames.t, frames.n_dof)
-        score = cost[np.arange(len(labels)), labels].sum() + (n_modes - 1) * per_mode
-        if not plausible(fits, labels, frames, self.min_explained):
+            fits = [refit(fit, [lab == m for lab in labels], task) for m, fit in enumerate(fits, 1)]
+            costs = [frame_costs(fits, frames, d) for d, frames in enumerate(task)]
+        penalty = sum(self.penalty * mode_penalty(self.min_duration, f.t, f.n_dof) for f in task)
+        cost = sum(c[np.arange(len(lab)), lab].sum() for c, lab in zip(costs, labels, strict=True))
+        score = cost + (n_modes - 1) * penalty
+        if not plausible(fits, labels, task, self.min_explained):
             score = np.inf
         return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits])
 
@@ -248,7 +255,7 @@ class ConstraintSegmenter(Settings):
 @dataclass(frozen=True)
 class _Result:
     score: float
-    labels: Labels
+    labels: list[Labels]  # per demonstration
     types: list[str]
 
 

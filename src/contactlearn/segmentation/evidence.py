@@ -31,11 +31,12 @@ class Frames:
 
 @dataclass(frozen=True)
 class ModeFit:
-    """Closed-form constraint fit of one constrained mode."""
+    """Closed-form constraint fit of one constrained mode of the demonstrations of a task: one
+    geometry, but each demonstration its own value of the type's ``nuisance`` parameters."""
 
     constraint: type[Constraint]
-    params: Params
-    distances: Array  # (N,) [m] distance of every frame of the demonstration from the constraint
+    params: list[Params]  # per demonstration
+    distances: list[Array]  # per demonstration, (N_d,) [m] of every frame from the constraint
 
 
 def motion_evidence(
@@ -101,10 +102,11 @@ def constraint_distances(cls: type[Constraint], params: Params, poses: ArrayLike
     return np.sqrt(np.mean(cls.residuals(params, poses) ** 2, axis=1))
 
 
-def frame_costs(fits: list[ModeFit], frames: Frames) -> Array:
-    """(N, M) motion-weighted DOFs each frame leaves undescribed in each mode; 0 is free space."""
+def frame_costs(fits: list[ModeFit], frames: Frames, demo: int = 0) -> Array:
+    """(N, M) motion-weighted DOFs each frame of demonstration ``demo`` leaves undescribed in
+    each mode; 0 is free space."""
     undescribed = [np.full(len(frames.poses), float(frames.n_dof))]
-    undescribed += [_undescribed_dofs(fit.constraint, fit.distances, frames) for fit in fits]
+    undescribed += [_undescribed_dofs(fit.constraint, fit.distances[demo], frames) for fit in fits]
     return frames.evidence[:, None] * np.column_stack(undescribed)
 
 
@@ -114,31 +116,36 @@ def _undescribed_dofs(constraint: type[Constraint], distances: Array, frames: Fr
     return frames.n_dof - constraint.dof_removed * explained
 
 
-def plausible(fits: list[ModeFit], labels: Labels, frames: Frames, share: float) -> bool:
-    """Every constrained mode is seen for ``min_duration`` (:func:`observed_time`), touches the
-    object (:func:`on_object`) and is explained by its constraint, and no two neighbouring
-    modes are one contact (each one's constraint explaining the other's frames)."""
-    masks = [labels == mode for mode in range(1, len(fits) + 1)]
-    if not all(on_object(fit.constraint, fit.params, frames.keypoints) for fit in fits):
+def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], share: float) -> bool:
+    """Every constrained mode is seen for ``min_duration`` in every demonstration
+    (:func:`observed_time`), touches the object (:func:`on_object`) and is explained by its
+    constraint (over all the demonstrations), and no two neighbouring modes are one contact
+    (each one's constraint explaining the other's frames)."""
+    masks = [[lab == mode for lab in labels] for mode in range(1, len(fits) + 1)]
+    keypoints = task[0].keypoints
+    if not all(on_object(fit.constraint, params, keypoints) for fit in fits for params in fit.params):
         return False
-    if any(observed_time(frames.t[mask], frames.max_gap) < frames.min_duration for mask in masks):
+    if any(
+        observed_time(f.t[m], f.max_gap) < f.min_duration
+        for mode in masks
+        for f, m in zip(task, mode, strict=True)
+    ):
         return False
-    if not all(_explained_share(fit, mask, frames) >= share for fit, mask in zip(fits, masks, strict=True)):
+    if not all(_explained_share(fit, mask, task) >= share for fit, mask in zip(fits, masks, strict=True)):
         return False
     return not any(
-        min(
-            _explained_share(fits[k], masks[k + 1], frames),
-            _explained_share(fits[k + 1], masks[k], frames),
-        )
+        min(_explained_share(fits[k], masks[k + 1], task), _explained_share(fits[k + 1], masks[k], task))
         >= share
         for k in range(len(fits) - 1)
     )
 
 
-def _explained_share(fit: ModeFit, in_mode: Mask, frames: Frames) -> float:
+def _explained_share(fit: ModeFit, in_mode: list[Mask], task: list[Frames]) -> float:
     """Share of the motion of some frames that a constraint explains (within tolerance)."""
-    moving = frames.evidence[in_mode]
-    explained = fit.distances[in_mode] <= frames.tolerance
+    moving = np.concatenate([f.evidence[m] for f, m in zip(task, in_mode, strict=True)])
+    explained = np.concatenate(
+        [d[m] <= f.tolerance for f, d, m in zip(task, fit.distances, in_mode, strict=True)]
+    )
     return float(np.sum(moving * explained) / max(np.sum(moving), 1e-12))
 
 
@@ -149,46 +156,56 @@ def spread(frames: Frames, mask: Mask) -> float:
     return float(np.sqrt(np.mean(np.sum((tracks - tracks.mean(axis=1, keepdims=True)) ** 2, axis=2))))
 
 
-def best_fit(candidates: list[type[Constraint]], in_mode: Mask, frames: Frames) -> ModeFit:
+def best_fit(candidates: list[type[Constraint]], in_mode: list[Mask], task: list[Frames]) -> ModeFit:
     """The candidate type whose robust fit leaves the fewest moving DOFs of a mode undescribed."""
-    moving = frames.evidence[in_mode]
     best = None
     for cls in candidates:
-        params, inside = robust_params(cls, in_mode, in_mode, frames)
-        cost = np.sum(moving * _undescribed_dofs(cls, inside, frames))
+        params, inside = robust_params(cls, in_mode, in_mode, task)
+        cost = sum(np.sum(f.evidence[m] * _undescribed_dofs(cls, d, f))
+                   for f, m, d in zip(task, in_mode, inside, strict=True))  # fmt: skip
         if best is None or cost < best[0]:
             best = (cost, cls, params)
     _, cls, params = best
-    return ModeFit(cls, params, constraint_distances(cls, params, frames.poses))
+    return _mode_fit(cls, params, task)
 
 
-def refit(previous: ModeFit, in_mode: Mask, frames: Frames) -> ModeFit:
+def refit(previous: ModeFit, in_mode: list[Mask], task: list[Frames]) -> ModeFit:
     """Refit after the mode moved, starting from the frames the previous fit explained."""
-    seed = in_mode & (previous.distances <= frames.tolerance)
-    if seed.sum() < frames.min_frames:
+    seed = [m & (d <= f.tolerance) for m, d, f in zip(in_mode, previous.distances, task, strict=True)]
+    if sum(int(s.sum()) for s in seed) < task[0].min_frames:
         seed = in_mode
-    cls = previous.constraint
-    params, _ = robust_params(cls, in_mode, seed, frames)
-    return ModeFit(cls, params, constraint_distances(cls, params, frames.poses))
+    params, _ = robust_params(previous.constraint, in_mode, seed, task)
+    return _mode_fit(previous.constraint, params, task)
+
+
+def _mode_fit(cls: type[Constraint], params: list[Params], task: list[Frames]) -> ModeFit:
+    distances = [constraint_distances(cls, p, f.poses) for p, f in zip(params, task, strict=True)]
+    return ModeFit(cls, params, distances)
 
 
 def robust_params(
-    cls: type[Constraint], in_mode: Mask, seed: Mask, frames: Frames, n_rounds: int = 3
-) -> tuple[Params, Array]:
+    cls: type[Constraint], in_mode: list[Mask], seed: list[Mask], task: list[Frames], n_rounds: int = 3
+) -> tuple[list[Params], list[Array]]:
     """Closed-form fit on ``seed``, refitted on the mode's frames it explains (the better half
     while it explains fewer than half), so that frames of a neighbouring mode don't drag it.
+    One geometry for all the demonstrations, each with its own ``nuisance`` parameters
+    (:meth:`~contactlearn.constraints.Constraint.initial_guess_grouped`).
 
-    Returns the parameters and the distances [m] of the mode's frames.
+    Returns the parameters and the distances [m] of the mode's frames, per demonstration.
     """
-    inside = frames.poses[in_mode]
-    used = seed[in_mode]
+    inside = np.concatenate([f.poses[m] for f, m in zip(task, in_mode, strict=True)])
+    groups = np.concatenate([np.full(int(m.sum()), d) for d, m in enumerate(in_mode)])
+    used = np.concatenate([s[m] for s, m in zip(seed, in_mode, strict=True)])
+    tolerance, keypoints = task[0].tolerance, task[0].keypoints
     for _ in range(n_rounds):
-        params = cls.initial_guess(inside[used], frames.keypoints)
-        distances = constraint_distances(cls, params, inside)
-        used = distances <= max(np.median(distances), frames.tolerance)
+        params = cls.initial_guess_grouped(inside[used], groups[used], len(task), keypoints)
+        distances = np.empty(len(inside))
+        for d, p in enumerate(params):
+            distances[groups == d] = constraint_distances(cls, p, inside[groups == d])
+        used = distances <= max(np.median(distances), tolerance)
         if used.sum() < max(cls.n_params(), 3):
             break
-    return params, distances
+    return params, [distances[groups == d] for d in range(len(task))]
 
 
 def point_tracks(poses: Array, keypoints: ArrayLike | None) -> Array:
