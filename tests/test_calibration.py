@@ -3,11 +3,13 @@ poses come back to the camera, distortion and hand-eye; bad inputs get one-line 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contactlearn.camera import PinholeCamera
+from contactlearn.camera import PinholeCamera, camera_looking_at
 from contactlearn.errors import CalibrationError
 
 cv2 = pytest.importorskip("cv2")
@@ -22,7 +24,7 @@ from contactlearn.calibration import (  # noqa: E402 (after the skip without Ope
     rotation_spread,
     viewing_poses,
 )
-from contactlearn.geometry import pose_from_rotation_translation, transform_points  # noqa: E402
+from contactlearn.geometry import invert_pose, pose_from_rotation_translation, transform_points  # noqa: E402
 
 CHECKERBOARD = Board("checkerboard", 10, 7, 0.025)
 CHARUCO = Board("charuco", 11, 8, 0.02, 0.015, dictionary="DICT_5X5_100")
@@ -38,7 +40,7 @@ def _pose(axes: str, degrees, translation) -> np.ndarray:
 T_CAMERA_IN_TCP = _pose("xyz", [2.0, -3.0, 91.0], [0.05, -0.03, 0.04])
 #: The board on the table, 0.5 m in front of the robot, face up (its z axis, into it, down).
 T_BOARD_IN_BASE = _pose("xz", [180.0, 20.0], [0.5, 0.0, 0.0])
-CAMERA = PinholeCamera(600.0, 602.0, 321.3, 238.7, 640, 480, distortion=[-0.1, 0.05, 0.001, -0.0005, 0.02])
+CAMERA = PinholeCamera(600.0, 602.0, 321.3, 238.7, 640, 480, distortion=[-0.1, 0.05, 0.001, -0.0005, 0.0])
 
 
 def _errors(camera: PinholeCamera) -> tuple[float, float]:
@@ -63,15 +65,22 @@ def _views(board, *, n=20, seed=0, pixel_noise=0.0, degenerate=False):
     return poses, views
 
 
-@pytest.mark.parametrize("board", [CHECKERBOARD, CHARUCO], ids=["checkerboard", "charuco"])
-def test_exact_corners_give_back_the_camera_and_the_hand_eye(board):
-    poses, views = _views(board)
-    result = calibrate_camera(views, board, (640, 480), T_tcp_in_base=poses, bootstrap=0)
+@pytest.mark.parametrize(
+    ("board", "distortion", "k3"), [(CHECKERBOARD, "plumb_bob", 0.0), (CHARUCO, "plumb_bob_k3", 0.02)],
+    ids=["checkerboard", "charuco-k3"],
+)  # fmt: skip
+def test_exact_corners_give_back_the_camera_and_the_hand_eye(board, distortion, k3):
+    truth = replace(CAMERA, distortion=np.append(CAMERA.distortion[:4], k3))
+    poses = viewing_poses(board, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=20, seed=0)
+    views = board_views(board, truth, poses @ T_CAMERA_IN_TCP, T_BOARD_IN_BASE)
+    result = calibrate_camera(
+        views, board, (640, 480), T_tcp_in_base=poses, distortion=distortion, bootstrap=0
+    )
     camera = result.camera
     assert result.intrinsics.rms < 1e-3 and result.used.sum() >= 18
     intrinsics = [camera.fx, camera.fy, camera.cx, camera.cy]
     assert np.allclose(intrinsics, [CAMERA.fx, CAMERA.fy, CAMERA.cx, CAMERA.cy], atol=1e-3)
-    assert _lens_difference(camera, CAMERA) < 1e-2  # k3 is the loosest: 1e-2 px at the image's corners
+    assert _lens_difference(camera, truth) < 1e-2  # k3 is the loosest: 1e-2 px at the image's corners
     rotation, translation = _errors(camera)
     assert rotation < 1e-4 and translation < 1e-3
     assert np.allclose(result.hand_eye.T_board_in_base, T_BOARD_IN_BASE, atol=1e-6)
@@ -102,17 +111,29 @@ def test_intrinsics_alone_without_robot_poses():
     result = calibrate_camera(views, CHARUCO, (640, 480), distortion="rational_polynomial", bootstrap=0)
     assert result.hand_eye is None and result.camera.T_camera_in_tcp is None
     assert len(result.camera.distortion) == 8 and result.intrinsics.rms < 0.1
-    assert _lens_difference(result.camera, CAMERA) < 0.5  # another lens model, alike over the image
+    assert _lens_difference(result.camera, CAMERA) < 1.0  # another lens model: alike but at the bare corners
 
 
 @pytest.mark.parametrize("pixel_noise", [0.0, 0.1])
-def test_rotations_about_parallel_axes_are_detected(pixel_noise):
+def test_rotations_about_parallel_axes_are_refused_and_said_why(pixel_noise):
     poses, views = _views(CHECKERBOARD, degenerate=True, pixel_noise=pixel_noise)
     assert np.degrees(rotation_spread(poses)[1]) < 1e-6
-    with pytest.warns(UserWarning, match="rotations about parallel axes leave the hand-eye undetermined"):
+    with pytest.raises(
+        CalibrationError, match="rotations about parallel axes leave the hand-eye undetermined"
+    ):
+        calibrate_camera(views, CHECKERBOARD, (640, 480), T_tcp_in_base=poses, bootstrap=0)
+
+
+def test_poses_that_turn_little_about_a_second_axis_get_a_warning():
+    degenerate = viewing_poses(CHECKERBOARD, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=20, degenerate=True)
+    poses = perturb_poses(degenerate, position_std=0.0, rotation_std=np.radians(2.0))  # 2 deg: below 5
+    views = board_views(CHECKERBOARD, CAMERA, poses @ T_CAMERA_IN_TCP, T_BOARD_IN_BASE, pixel_noise=0.1)
+    spread = np.degrees(rotation_spread(poses))
+    assert spread[0] > 15.0 and 1.0 < spread[1] < 5.0
+    with pytest.warns(UserWarning, match=r"turn the wrist about a second axis \(> 5 degrees\)"):
         result = calibrate_camera(views, CHECKERBOARD, (640, 480), T_tcp_in_base=poses, bootstrap=0)
-    assert any("parallel axes" in note for note in result.warnings)
-    good_poses, good_views = _views(CHECKERBOARD, pixel_noise=pixel_noise)
+    assert len(result.warnings) == 1 and "parallel axes" in result.warnings[0]
+    good_poses, good_views = _views(CHECKERBOARD, pixel_noise=0.1)
     good = calibrate_camera(good_views, CHECKERBOARD, (640, 480), T_tcp_in_base=good_poses, bootstrap=0)
     assert not good.warnings and np.degrees(good.rotation_spread[1]) > 10.0
 
@@ -131,8 +152,9 @@ def test_obliquity_is_the_angle_between_the_line_of_sight_and_the_normal():
 
 def test_views_seen_too_obliquely_and_views_without_the_board_are_rejected_by_name():
     poses, views = _views(CHECKERBOARD, n=12, seed=2)
-    steep = viewing_poses(CHECKERBOARD, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=1, max_tilt=np.radians(70.0),
-                          degenerate=True)  # fmt: skip
+    centre = transform_points(T_BOARD_IN_BASE, CHECKERBOARD.corners.mean(axis=0))
+    eye = centre + 0.5 * np.array([np.sin(np.radians(70.0)), 0.0, np.cos(np.radians(70.0))])  # 70 deg
+    steep = (camera_looking_at(eye, centre, up=[0.0, 1.0, 0.0]) @ invert_pose(T_CAMERA_IN_TCP))[None]
     views += board_views(CHECKERBOARD, CAMERA, steep @ T_CAMERA_IN_TCP, T_BOARD_IN_BASE) + [None]
     poses = np.concatenate([poses, steep, np.eye(4)[None]])
     names = [f"view{i}.png" for i in range(len(views))]

@@ -16,7 +16,13 @@ from contactlearn.cli import main
 
 cv2 = pytest.importorskip("cv2")
 
-from contactlearn.calibration import HAND_EYE_METHODS, Board, board_picture, viewing_poses  # noqa: E402
+from contactlearn.calibration import (  # noqa: E402
+    DISTORTION_MODELS,
+    HAND_EYE_METHODS,
+    Board,
+    board_picture,
+    viewing_poses,
+)
 from contactlearn.calibration.inputs import read_tcp_poses, write_tcp_poses_csv  # noqa: E402
 from contactlearn.cli import calibrate as calibrate_command  # noqa: E402
 from contactlearn.geometry import invert_pose, pose_from_rotation_translation  # noqa: E402
@@ -86,7 +92,9 @@ def test_help_names_the_defaults_and_the_choices_match_the_library(capsys):
         main(["calibrate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: daniilidis)" in text and "(default: 60.0)" in text and "(default: 100)" in text
-    assert calibrate_command._METHODS == HAND_EYE_METHODS
+    assert (
+        calibrate_command._METHODS == HAND_EYE_METHODS and calibrate_command._DISTORTIONS == DISTORTION_MODELS
+    )
 
 
 def _short_csv(folder: Path) -> Path:

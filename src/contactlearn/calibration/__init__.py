@@ -15,10 +15,11 @@ from __future__ import annotations
 from .board import Board, Detection
 from .calibrate import Calibration, Uncertainty, calibrate_camera, find_boards
 from .hand_eye import HAND_EYE_METHODS, HandEye, calibrate_hand_eye, rotation_spread
-from .intrinsics import Intrinsics, calibrate_intrinsics, obliquity
+from .intrinsics import DISTORTION_MODELS, Intrinsics, calibrate_intrinsics, obliquity
 from .views import board_picture, board_views, perturb_poses, viewing_poses
 
 __all__ = [
+    "DISTORTION_MODELS",
     "HAND_EYE_METHODS",
     "Board",
     "Calibration",

@@ -123,11 +123,11 @@ class Board:
         cv2 = import_cv2("finding a calibration board")
         grey = _grey(cv2, np.asarray(image))
         if self.kind == "checkerboard":
-            flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+            flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
             found, pixels = cv2.findChessboardCornersSB(grey, self.pattern_size, flags=flags)
             if not found:
                 return None
-            return Detection(pixels.reshape(-1, 2).astype(np.float64), np.arange(len(self.corners)))
+            return Detection(self._refined(cv2, grey, pixels.reshape(-1, 2)), np.arange(len(self.corners)))
         board, markers = self.opencv_board(), cv2.aruco.DetectorParameters()
         markers.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # a better first guess
         detector = cv2.aruco.CharucoDetector(board, cv2.aruco.CharucoParameters(), markers)
@@ -135,6 +135,25 @@ class Board:
         if ids is None or len(ids) < MIN_CORNERS or board.checkCharucoCornersCollinear(ids):
             return None
         return Detection(pixels.reshape(-1, 2).astype(np.float64), ids.ravel().astype(np.intp))
+
+    def _refined(self, cv2: Any, grey: NDArray[np.uint8], pixels: NDArray) -> NDArray[np.float64]:
+        """Checkerboard corners refined by ``cv2.cornerSubPix`` in a window of 0.3 of the squares'
+        size in the image (2 to 10 px half-width): the saddle of the four squares around each.
+
+        (``findChessboardCornersSB``'s own refinement, ``CALIB_CB_ACCURACY``, leaves a bias on
+        rendered, tilted boards that shows as a focal length 0.25 % too long.)
+        """
+        across, down = self.pattern_size
+        grid = pixels.reshape(down, across, 2)
+        steps = [np.linalg.norm(np.diff(grid, axis=axis), axis=-1).ravel() for axis in (0, 1)]
+        half = int(np.clip(round(0.3 * np.median(np.concatenate(steps))), 2, 10))
+        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+        corners = np.ascontiguousarray(pixels, dtype=np.float32).reshape(-1, 1, 2)
+        return (
+            cv2.cornerSubPix(grey, corners, (half, half), (-1, -1), criteria)
+            .reshape(-1, 2)
+            .astype(np.float64)
+        )
 
     def opencv_board(self) -> Any:
         """The ``cv2.aruco.CharucoBoard`` of a ChArUco board."""

@@ -29,8 +29,16 @@ REPORT_VERSION = 1
 MAX_OBLIQUITY = np.radians(60.0)
 #: Poses that turn less than this about their second principal axis leave the hand-eye's
 #: translation along the first axis to the position noise amplified by 1 / angle / sqrt(N):
-#: ~10x for 15 poses (0.3 mm of noise -> ~1 mm of error).
+#: ~3x for 15 poses at 5° (0.3 mm of noise -> ~1 mm of error): a warning. Below the second,
+#: ~30x (~1 cm): the hand-eye is refused.
 MIN_ROTATION_SPREAD = np.radians(5.0)
+REFUSED_ROTATION_SPREAD = np.radians(0.5)
+#: A view whose corners miss the calibrated camera by more than this many times the median view's
+#: reprojection error is rejected: a view of M corners with the others' noise varies by about
+#: 1/sqrt(2 M) (10 % for 50 corners), so this is no chance; it is a corner mistaken, or something
+#: in front of the board. Below OUTLIER_FLOOR [px] (a corner detector's own noise) none is.
+OUTLIER_FACTOR = 3.0
+OUTLIER_FLOOR = 0.2
 #: Fewer views than this get a warning (OpenCV's calibration guide asks for at least 10).
 ADVISED_VIEWS = 10
 
@@ -229,26 +237,49 @@ def calibrate_camera(
 
 def _square_enough_views(detections, board, size, names, distortion, max_obliquity):
     """Which views to use, how obliquely each saw the board, why the others were rejected, and
-    the intrinsics from the used ones."""
+    the intrinsics from the used ones.
+
+    Rejected in turn: views without the board, views that see it too obliquely, views whose
+    corners miss the calibrated camera by far more than the others' (:data:`OUTLIER_FACTOR`).
+    """
     rejected = {name: "board not found" for name, d in zip(names, detections, strict=True) if d is None}
-    found = np.array([d is not None for d in detections])
-    if not found.any():
+    used = np.array([d is not None for d in detections])
+    if not used.any():
         msg = (f"calibration: no {board} found in any of the {len(names)} images (is the board spec "
                "right? count squares, not inner corners)")  # fmt: skip
         raise CalibrationError(msg)
-    _enough(found, names, "the board is found")
-    first = calibrate_intrinsics([d for d in detections if d is not None], board, size, distortion=distortion)
+    _enough(used, names, "the board is found")
+    intrinsics = calibrate_intrinsics(
+        [detections[i] for i in np.flatnonzero(used)], board, size, distortion=distortion
+    )
     tilt = np.full(len(names), np.nan)
-    tilt[found] = obliquity(first.T_board_in_camera, board)
-    used = found & ~(tilt > max_obliquity)
+    tilt[used] = obliquity(intrinsics.T_board_in_camera, board)
     limit = np.degrees(max_obliquity)
-    for i in np.flatnonzero(found & ~used):
+    steep = used & (tilt > max_obliquity)
+    for i in np.flatnonzero(steep):
         rejected[names[i]] = f"board seen {np.degrees(tilt[i]):.0f} degrees obliquely (at most {limit:.0f})"
-    if used.sum() == found.sum():
-        return used, tilt, rejected, first
-    _enough(used, names, f"the board is seen within {limit:.0f} degrees of square-on")
+    used, intrinsics = _without(steep, used, intrinsics, detections, board, size, distortion, names,
+                                f"the board is seen within {limit:.0f} degrees of square-on")  # fmt: skip
+    errors = np.full(len(names), np.nan)
+    errors[used] = intrinsics.view_rms
+    bar = max(OUTLIER_FACTOR * np.median(intrinsics.view_rms), OUTLIER_FLOOR)
+    outliers = used & (errors > bar)
+    for i in np.flatnonzero(outliers):
+        rejected[names[i]] = (f"corners {errors[i]:.2f} px rms off the camera, more than {OUTLIER_FACTOR:g} "
+                              "times the other images' (something in front of the board?)")  # fmt: skip
+    used, intrinsics = _without(outliers, used, intrinsics, detections, board, size, distortion, names,
+                                "the corners agree with the others'")  # fmt: skip
+    return used, tilt, rejected, intrinsics
+
+
+def _without(dropped, used, intrinsics, detections, board, size, distortion, names, where):
+    """The views used and their intrinsics once ``dropped`` views are left out."""
+    if not dropped.any():
+        return used, intrinsics
+    used = used & ~dropped
+    _enough(used, names, where)
     kept = [detections[i] for i in np.flatnonzero(used)]
-    return used, tilt, rejected, calibrate_intrinsics(kept, board, size, distortion=distortion)
+    return used, calibrate_intrinsics(kept, board, size, distortion=distortion)
 
 
 def _with_hand_eye(result: Calibration, poses: Array, method: HandEyeMethod, notes: list[str]) -> Calibration:
@@ -261,6 +292,8 @@ def _with_hand_eye(result: Calibration, poses: Array, method: HandEyeMethod, not
         "hand-eye undetermined; turn the wrist about a second axis "
         f"(> {np.degrees(MIN_ROTATION_SPREAD):.0f} degrees)"
     )
+    if spread[1] < REFUSED_ROTATION_SPREAD:
+        raise CalibrationError(f"calibration: {advice}")
     try:
         hand_eye = calibrate_hand_eye(used_poses, result.intrinsics.T_board_in_camera, method=method)
     except CalibrationError as error:

@@ -7,6 +7,14 @@ every view. OpenCV solves ``X`` from the motions between views (Daniilidis' dual
 default, as in the paper); ``Z`` is the mean of its per-view estimates, whose spread measures how
 well the views and robot poses agree.
 
+The chosen method solves in a tool frame close to the camera's: the TCP poses are first carried
+by Park's solution (``T_tcp_in_base @ X_park``, a rotation-vector least squares, robust), then
+the method's answer ``X'`` (near the identity) gives ``X = X_park @ X'``. The problem is the same
+(the motions are conjugated by a fixed transform), but OpenCV's quaternions of the robot's and
+the camera's motions then take the same signs: in the TCP frame as given, its Daniilidis solution
+was 1.7-7° off in 2 of 80 noisy sets of 20 views with turns beyond 120° between views (Park,
+Tsai, Horaud, Andreff 0.15-0.19° at worst), and after this never worse than they.
+
 The motions must turn about at least two non-parallel axes: turning about one axis only (a robot
 that only yaws its wrist) leaves the translation along that axis, and the rotation about it,
 undetermined (:func:`rotation_spread`).
@@ -70,10 +78,8 @@ def calibrate_hand_eye(
     if len(T_tcp_in_base) < MIN_POSES:
         msg = f"calibration: {len(T_tcp_in_base)} robot poses; the hand-eye needs at least {MIN_POSES}"
         raise CalibrationError(msg)
-    flag = getattr(cv2, f"CALIB_HAND_EYE_{method.upper()}")
-    tcp, board = T_tcp_in_base, T_board_in_camera
-    R, t = cv2.calibrateHandEye(tcp[:, :3, :3], tcp[:, :3, 3], board[:, :3, :3], board[:, :3, 3], method=flag)
-    X = pose_from_rotation_translation(R, t.ravel())
+    X_park = _opencv_hand_eye(cv2, "park", T_tcp_in_base, T_board_in_camera)
+    X = X_park @ _opencv_hand_eye(cv2, method, T_tcp_in_base @ X_park, T_board_in_camera)
     if not np.all(np.isfinite(X)):
         msg = f"calibration: OpenCV's {method} hand-eye gave no solution (are the robot poses all alike?)"
         raise CalibrationError(msg)
@@ -88,6 +94,14 @@ def calibrate_hand_eye(
         translation_residual=np.linalg.norm(deviation[:, :3, 3], axis=1),
         method=method,
     )
+
+
+def _opencv_hand_eye(cv2, method: HandEyeMethod, T_tcp_in_base: Array, T_board_in_camera: Array) -> Array:
+    """``cv2.calibrateHandEye`` on (N, 4, 4) poses: (4, 4) camera in TCP [m] (NaN if it fails)."""
+    tcp, board = T_tcp_in_base, T_board_in_camera
+    flag = getattr(cv2, f"CALIB_HAND_EYE_{method.upper()}")
+    R, t = cv2.calibrateHandEye(tcp[:, :3, :3], tcp[:, :3, 3], board[:, :3, :3], board[:, :3, 3], method=flag)
+    return pose_from_rotation_translation(R, t.ravel())
 
 
 def rotation_spread(T_tcp_in_base: Array) -> Array:

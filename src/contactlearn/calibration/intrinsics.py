@@ -15,13 +15,14 @@ from ..geometry import pose_from_rotation_translation
 from .board import Board, Detection
 
 Array = NDArray[np.float64]
-DistortionModel = Literal["plumb_bob", "rational_polynomial", "none"]
+DistortionModel = Literal["plumb_bob", "plumb_bob_k3", "rational_polynomial", "none"]
+DISTORTION_MODELS: tuple[DistortionModel, ...] = ("plumb_bob", "plumb_bob_k3", "rational_polynomial", "none")
 
 #: Zhang's method needs 3 views of a planar board for the 4 intrinsics with distortion.
 MIN_VIEWS = 3
 #: The names of OpenCV's standard deviations of the intrinsics, in its order.
 _STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
-_COEFFICIENTS = {"plumb_bob": 5, "rational_polynomial": 8, "none": 0}
+_COEFFICIENTS = {"plumb_bob": 5, "plumb_bob_k3": 5, "rational_polynomial": 8, "none": 0}
 
 
 @dataclass(frozen=True)
@@ -63,26 +64,33 @@ def calibrate_intrinsics(
     detections : the board's corners in each of N >= 3 views
     board : the board they show
     image_size : (width, height) [px]
-    distortion : "plumb_bob" (k1, k2, p1, p2, k3: OpenCV's default, ROS's plumb_bob), "rational_polynomial"
-        (8 coefficients, for wide-angle lenses) or "none"
+    distortion : the lens model, as OpenCV's coefficients:
+        "plumb_bob": k1, k2, p1, p2 (k3 held at 0: ROS camera_calibration's default; a free k3 is
+        poorly held by views that leave the image's corners bare, and runs wild there),
+        "plumb_bob_k3": k1, k2, p1, p2, k3 (OpenCV's default), "rational_polynomial": 8
+        coefficients (wide-angle lenses), or "none".
     """
     cv2 = import_cv2("camera calibration")
     if len(detections) < MIN_VIEWS:
         msg = f"calibration: {len(detections)} views of the board; expected at least {MIN_VIEWS}"
         raise CalibrationError(msg)
-    if distortion not in _COEFFICIENTS:
-        msg = f"calibration: distortion: expected one of {', '.join(_COEFFICIENTS)}, got {distortion!r}"
+    if distortion not in DISTORTION_MODELS:
+        msg = f"calibration: distortion: expected one of {', '.join(DISTORTION_MODELS)}, got {distortion!r}"
         raise CalibrationError(msg)
     corners = board.corners.astype(np.float32)
     objects = [corners[d.ids] for d in detections]
     pixels = [d.pixels.astype(np.float32) for d in detections]
-    flags = {"plumb_bob": 0, "rational_polynomial": cv2.CALIB_RATIONAL_MODEL,
-             "none": cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3
-             | cv2.CALIB_ZERO_TANGENT_DIST}[distortion]  # fmt: skip
+    no_lens = cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST
+    flags = {
+        "plumb_bob": cv2.CALIB_FIX_K3,
+        "plumb_bob_k3": 0,
+        "rational_polynomial": cv2.CALIB_RATIONAL_MODEL,
+    }
+    flag = flags.get(distortion, no_lens)
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
     try:
         rms, K, D, rvecs, tvecs, std, _, view_rms = cv2.calibrateCameraExtended(
-            objects, pixels, image_size, None, None, flags=flags, criteria=criteria
+            objects, pixels, image_size, None, None, flags=flag, criteria=criteria
         )
     except cv2.error as error:
         msg = f"calibration: OpenCV's calibrateCamera failed ({str(error).strip().splitlines()[-1]})"

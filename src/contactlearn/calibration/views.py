@@ -23,6 +23,7 @@ def viewing_poses(
     distance: tuple[float, float] = (0.3, 0.45),
     max_tilt: float = np.radians(40.0),
     max_roll: float = np.radians(90.0),
+    aim: float = 0.01,
     degenerate: bool = False,
     seed: int = 0,
 ) -> Array:
@@ -30,9 +31,11 @@ def viewing_poses(
 
     The camera sits at ``distance`` [m] from the board's centre, its line of sight up to
     ``max_tilt`` [rad] from the board's normal, turned about it by up to ``max_roll`` [rad], aimed
-    within 1 cm of the centre. ``degenerate`` poses are one view at ``max_tilt`` turned about the
-    board's normal only (a robot that only yaws about a vertical axis: rotations about parallel
-    axes, which leave the hand-eye undetermined).
+    at a point up to ``aim`` [m] from the centre in the board's plane (further moves the board
+    about the image, up to its edges). ``degenerate`` poses swing the camera about the board's x
+    axis only, by up to ``max_tilt``: rotations about parallel axes, which leave the hand-eye
+    undetermined (not about its normal, which would leave the intrinsics undetermined too: every
+    view would see the board's plane alike).
     """
     rng = np.random.default_rng(seed)
     T_board = np.asarray(T_board_in_base, dtype=np.float64)
@@ -44,11 +47,11 @@ def viewing_poses(
         d = rng.uniform(*distance)
         tilt, azimuth = max_tilt * np.sqrt(rng.uniform()), rng.uniform(0.0, 2 * np.pi)
         roll = rng.uniform(-max_roll, max_roll)
-        if degenerate:  # one tilted view turned about the board's normal: only the azimuth varies
-            tilt, roll = max_tilt, 0.0
+        if degenerate:  # swung about the board's x axis only
+            tilt, azimuth, roll = rng.uniform(-max_tilt, max_tilt), 0.0, 0.0
         away = Rotation.from_rotvec(azimuth * normal) * Rotation.from_rotvec(tilt * across)
         eye = centre + d * away.apply(normal)
-        target = centre + (0.0 if degenerate else rng.uniform(-0.01, 0.01, 3))
+        target = centre + (0.0 if degenerate else T_board[:3, :2] @ rng.uniform(-aim, aim, 2))
         up = (Rotation.from_rotvec((azimuth + roll) * normal)).apply(T_board[:3, 1])
         poses.append(camera_looking_at(eye, target, up=-up) @ invert_pose(T_camera_in_tcp))
     return np.array(poses)

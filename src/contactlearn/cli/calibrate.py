@@ -13,7 +13,7 @@ from ..errors import ContactLearnError
 from ._common import count, output_file, plot_file, positive_number, result, say
 
 _METHODS = ("daniilidis", "tsai", "park", "horaud", "andreff")
-_DISTORTIONS = ("plumb_bob", "rational_polynomial", "none")
+_DISTORTIONS = ("plumb_bob", "plumb_bob_k3", "rational_polynomial", "none")
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -60,7 +60,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--distortion",
         choices=_DISTORTIONS,
         default="plumb_bob",
-        help="lens model: k1 k2 p1 p2 k3 (plumb_bob), 8 coefficients (wide angle), or none",
+        help="lens model: k1 k2 p1 p2 (plumb_bob, k3 = 0), with k3, 8 coefficients (wide angle), or none",
     )
     p.add_argument(
         "--max-obliquity",
