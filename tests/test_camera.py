@@ -16,7 +16,7 @@ from contactlearn.cli import main
 from contactlearn.demonstration import ImageKeypoints, load_demo
 from contactlearn.errors import CameraFormatError, ContactLearnError, DemoFormatError
 from contactlearn.keypoints import lift_keypoints
-from contactlearn.pipeline import learn_task
+from contactlearn.pipeline import fit_task
 from contactlearn.synthetic import image_keypoints, rake_demo
 
 #: A D435-like colour camera 0.8 m above the rake's table, looking down at it from the side.
@@ -120,7 +120,7 @@ def test_lifted_noisy_views_learn_the_rake_task(seed):
     """Pixels (0.3 px) and depth (1 mm) noise, lifted: the task is learned as from 3-D keypoints."""
     synthetic = rake_demo(seed=seed, noise=0.0)
     view = image_keypoints(synthetic.demo, _camera(), pixel_noise=0.3, depth_noise=0.001, seed=2)
-    result = learn_task([lift_keypoints(view, _camera()).demo])
+    result = fit_task([lift_keypoints(view, _camera()).demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
     normal = result.fits[1].params["normal"]
     true_normal = synthetic.truth[1]["normal"]
@@ -245,6 +245,20 @@ BAD_CAMERAS = [
     ({"fx": -1.0}, "field 'fx': expected a positive focal length"),
     ({"cy": None}, "field 'cy': expected a finite principal point"),
     ({"T_camera_in_base": [[1, 0], [0, 1]]}, "field 'T_camera_in_base': expected a homogeneous"),
+    ({"version": True}, "field 'version': expected an integer 1..2, got True"),
+    ({"fx": 10**400}, "field 'fx': expected a positive focal length [px], got 1000"),
+    ({"fx": "500"}, "field 'fx': expected a positive focal length [px], got '500'"),
+    ({"width": 640.5}, "field 'width': expected a positive integer [px], got 640.5"),
+    (
+        {"T_camera_in_base": np.diag([1.0, 1.0, -1.0, 1.0]).tolist()},
+        "field 'T_camera_in_base': expected a rotation",
+    ),
+    (
+        {"T_camera_in_base": np.eye(4).astype(str).tolist()},
+        "field 'T_camera_in_base': expected real numbers, got text",
+    ),
+    ({"distortion": ["0.1", "0", "0", "0"]}, "field 'distortion': expected 4, 5, 8, 12 or 14 finite"),
+    ({"T_camera_in_TCP": np.eye(4).tolist()}, "field 'T_camera_in_TCP': unknown (expected some of"),
 ]
 
 
@@ -258,6 +272,14 @@ def test_bad_camera_file_is_one_line_error_naming_the_field(tmp_path, capsys, ch
     err = capsys.readouterr().err.strip()
     assert code == 1 and err.startswith(f"error: {camera_file}: ") and match in err
     assert "\n" not in err and not out.exists()
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000, '{"fx": ' + "1" * 5000 + "}"], ids=["deep", "long integer"])
+def test_unreadable_camera_json_is_one_line(tmp_path, text):
+    path = tmp_path / "c.json"
+    path.write_text(text)
+    with pytest.raises(CameraFormatError, match=r"c.json: not a camera JSON file \("):
+        PinholeCamera.load(path)
 
 
 def _npz(tmp_path, **arrays):
@@ -345,5 +367,5 @@ def test_noise_along_some_directions_only_does_not_hide_the_hinge(pixel_noise, d
     synthetic = rake_demo(seed=0, noise=0.0)
     view = image_keypoints(synthetic.demo, _camera(), pixel_noise=pixel_noise, depth_noise=depth_noise,
                            seed=2)  # fmt: skip
-    result = learn_task([lift_keypoints(view, _camera()).demo])
+    result = fit_task([lift_keypoints(view, _camera()).demo])
     assert [fit.type for fit in result.fits] == ["free", "line_on_plane", "hinge"]
