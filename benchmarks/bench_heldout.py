@@ -64,8 +64,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{low:.2f}-{high:.2f}, {high / low if low > 0 else np.inf:.2f}x wide)")  # fmt: skip
     for name, (lo, hi) in ranges.items():
         print(f"  {name:<20} {lo:.2f}-{hi:.2f}")
-    print("\nwhere a contact begins: the label, the geometry (frames already on the contact's "
-          "constraint), the travel in between")
+    print(
+        "\nwhere a contact begins: the label, the geometry (frames already on the contact's "
+        "constraint), the travel in between"
+    )
     for name, f in files.items():
         for stage in range(1, len(EXPECTED[name])):
             label = float(f.t[np.argmax(f.reference == stage)] - f.t[0])
