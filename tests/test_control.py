@@ -2,6 +2,7 @@
 trajectory following, and a closed loop against a simulated cable."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -289,12 +290,34 @@ def test_follower_enters_at_the_earliest_nearby_pose_then_advances_by_distance_a
     follower.target(1, positions[entry], 0.002)  # within 1 cm: on to the first pose beyond it
     ahead = entry + 1 + np.argmax(np.linalg.norm(positions[entry + 1 :] - positions[entry], axis=1) >= 0.01)
     assert follower.index == ahead
-    for _ in range(int(0.5 / 0.002) + 1):  # far away and stuck: the timeout advances it
+    shown = model.modes[1].trajectory_t[ahead] - model.modes[1].trajectory_t[ahead - 1]
+    assert shown < 0.5  # the demonstrator's time to the target, under the timeout
+    for _ in range(int(shown / 0.002) + 1):  # far away and stuck: after that time it moves on
         follower.target(1, near + 1.0, 0.002)
     assert follower.index == ahead + 1
     follower.target(2, positions[-1], 0.002)  # mode change: closest pose of the new mode (0),
     second = model.modes[2].trajectory_poses[:, :3, 3]  # then on beyond 1 cm
     assert follower.index == np.argmax(np.linalg.norm(second - positions[-1], axis=1) >= 0.01)
+
+
+def test_follower_waits_for_a_thinned_pose_as_long_as_the_demonstrator_took_at_most_the_timeout():
+    model = cable_model()
+    mode = model.modes[1]
+    sparse = replace(mode, trajectory_t=mode.trajectory_t[::4], trajectory_poses=mode.trajectory_poses[::4])
+    follower = TrajectoryFollower((model.modes[0], sparse), advance_distance=0.01, advance_timeout=0.5)
+    follower.target(1, sparse.trajectory_poses[0, :3, 3], 0.002)
+    index = follower.index
+    waits = []
+    for cap in (0.5, 0.01):
+        follower = TrajectoryFollower((model.modes[0], sparse), advance_distance=0.01, advance_timeout=cap)
+        follower.target(1, sparse.trajectory_poses[0, :3, 3], 0.002)
+        steps = 0
+        while follower.index == index:
+            follower.target(1, sparse.trajectory_poses[0, :3, 3] + 1.0, 0.002)
+            steps += 1
+        waits.append(steps * 0.002)
+    shown = sparse.trajectory_t[index] - sparse.trajectory_t[index - 1]
+    assert waits[0] == pytest.approx(shown, abs=0.003) and waits[1] == pytest.approx(0.01, abs=0.003)
 
 
 def test_follower_keeps_its_place_when_the_mode_it_went_on_into_is_detected():

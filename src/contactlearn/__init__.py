@@ -18,6 +18,7 @@ from .errors import (
     DemoFormatError,
     FitError,
     ModelFormatError,
+    OutputError,
 )
 
 _LAZY = {
@@ -52,6 +53,7 @@ __all__ = [
     "DemoFormatError",
     "FitError",
     "ModelFormatError",
+    "OutputError",
     "__version__",
     *_LAZY,
 ]

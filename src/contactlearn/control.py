@@ -185,9 +185,12 @@ class TrajectoryFollower:
     After a mode change the target is the mode's demonstrated pose closest to the object (the
     earliest one within ``advance_distance`` of it), unless the follower was already going on
     along that mode's demonstration, where it stays. It advances to the next pose when the
-    object is within ``advance_distance`` [m] of it, or
-    after ``advance_timeout`` [s]. Past the mode's last pose it goes on along the next mode's
-    demonstration (one mode ahead at most, then the last pose is held): the demonstration is
+    object is within ``advance_distance`` [m] of it, or once it has aimed at it as long as the
+    demonstrator took to get there from the pose before (``trajectory_t``; at most
+    ``advance_timeout`` [s]): the demonstration's pace, however finely its poses are stored,
+    even where the desired force holds the object off the path. Past the mode's last pose it
+    goes on along the next mode's demonstration (one mode ahead at most, then the last pose is
+    held): the demonstration is
     the plan, and moving on is what ends an ambiguous contact (two cables pulling the same way
     at the hook point can only be told apart once the plug swings around the new pivot). The
     distance leaves out the error along :attr:`along`, which the controller sets each step to
@@ -215,6 +218,7 @@ class TrajectoryFollower:
     ) -> None:
         self._positions = [m.trajectory_poses[:, :3, 3].copy() for m in modes]
         self._poses = [m.trajectory_poses for m in modes]
+        self._intervals = [np.diff(m.trajectory_t, prepend=-np.inf) for m in modes]
         self.advance_distance = positive("advance_distance", advance_distance)
         self.advance_timeout = positive("advance_timeout", advance_timeout)
         self.mode = self.segment = -1
@@ -233,7 +237,7 @@ class TrajectoryFollower:
             self.mode, self.segment, self._elapsed = mode, mode, 0.0
         self._elapsed += dt
         while self._has_next() and (
-            self._elapsed > self.advance_timeout
+            self._elapsed > min(self.advance_timeout, self._intervals[self.segment][self.index])
             or _distance(self._positions[self.segment][self.index], position, self.along)
             < self.advance_distance
         ):

@@ -27,6 +27,13 @@ from .keypoints import PoseKind
 FORMAT = "contactlearn.task"
 VERSION = 1
 
+#: Spacing [m] of the demonstrated poses a model stores: a pose is kept when a keypoint has
+#: moved this far from the last kept one. The trajectory follower takes a pose as reached within
+#: its advance distance (1 cm by default), so its target then lies 1 to 1.5 cm ahead instead of
+#: 1 cm plus one frame's travel; finer steps only hold the tracking noise (1 mm here), which in
+#: a still stretch makes every frame differ from the last by ~1.4 mm but rarely (0.2 %) by 5 mm.
+TRAJECTORY_SPACING = 0.005
+
 #: The paper's online settings for the cable task, used when a model states none.
 DEFAULT_MONITOR = {"force_threshold": 6.0, "window": 8}
 #: The monitor settings a model may state, with their checks (:mod:`contactlearn.checks`).
@@ -147,6 +154,42 @@ class TaskModel:
             if name in names[:index]:
                 reader.fail(f"modes[{index}].name", f"{name!r} is the name of an earlier mode too")
         return cls(modes=modes, pose_kind=pose_kind, monitor=monitor)
+
+
+def trajectory_at_spacing(
+    poses: NDArray[np.float64], keypoints: NDArray[np.float64], *, spacing: float = TRAJECTORY_SPACING
+) -> NDArray[np.intp]:
+    """Indices of the demonstrated poses to store: the first, then each one where a keypoint has
+    moved ``spacing`` [m] from the last kept pose, and the last.
+
+    Parameters
+    ----------
+    poses : (N, 4, 4) object in base frame [m]
+    keypoints : (K, 3) object frame [m] (the origin alone for a position-only object)
+    spacing : [m]
+
+    Returns
+    -------
+    (M,) increasing indices into ``poses``, M <= N
+    """
+    if len(poses) <= 2:
+        return np.arange(len(poses))
+    points = np.einsum("nij,kj->nki", poses[:, :3, :3], keypoints) + poses[:, None, :3, 3]
+    kept, last, n = [0], 0, len(points)
+    start, block = 1, 64
+    while start < n:  # the next pose far enough from the last kept one, in growing blocks
+        stop = min(n, start + block)
+        moved = np.linalg.norm(points[start:stop] - points[last], axis=-1).max(axis=-1)
+        far = np.flatnonzero(moved >= spacing)
+        if far.size:
+            last = start + int(far[0])
+            kept.append(last)
+            start, block = last + 1, 64
+        else:
+            start, block = stop, 2 * block
+    if kept[-1] != n - 1:
+        kept.append(n - 1)
+    return np.asarray(kept)
 
 
 def _mode_to_dict(mode: Mode) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from .demonstration import Demonstration
 from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
-from .model import DEFAULT_MONITOR, Mode, TaskModel
+from .model import DEFAULT_MONITOR, Mode, TaskModel, trajectory_at_spacing
 from .segments import Segmentation
 
 #: A mode needs at least this many frames (pooled over demos) to be fitted.
@@ -307,15 +307,16 @@ def _pooled_mode(results: Sequence[DemoResult], index: int) -> tuple[NDArray, ND
 
 def _mode(index: int, fit: ConstraintFit, first: DemoResult) -> Mode:
     mask = first.segmentation.labels == index
-    t = first.t[mask]
+    t, poses = first.t[mask], first.poses.poses[mask]
+    stored = trajectory_at_spacing(poses, first.poses.reference)  # what the follower needs
     name = "free_space" if fit.type == "free" and index == 0 else f"{fit.type}_{index}"
     return Mode(
         name=name,
         constraint_type=fit.type,
         params=dict(fit.params),
         fit=fit.to_dict(),
-        trajectory_t=t - t[0] if len(t) else t,
-        trajectory_poses=first.poses.poses[mask],
+        trajectory_t=t[stored] - t[0] if len(t) else t,
+        trajectory_poses=poses[stored],
     )
 
 

@@ -73,18 +73,5 @@ def make_controller(
         alpha=settings.alpha,
         alpha_next=settings.alpha_next,
         desired_wrench=desired_force,
-        advance_timeout=demonstrated_frame_interval(model),
         monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
     )
-
-
-def demonstrated_frame_interval(model: TaskModel) -> float:
-    """[s] the median time between demonstrated poses.
-
-    The follower advances to the next demonstrated pose at the latest after this long, so the
-    robot replays a demonstration no slower than it was shown even where the desired force
-    holds it off the path by more than the 1 cm advance distance (F_d / K: 2.4 cm at 6 N and
-    250 N/m).
-    """
-    steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
-    return float(np.median(steps[steps > 0]))
