@@ -177,3 +177,13 @@ def test_bad_input_is_one_line_error_and_writes_nothing(tmp_path, capsys, case):
     assert code == 1 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
     assert re.search(match, lines[0]), lines[0]
     assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_segmentation_refuses_a_negative_tolerance():
+    from contactlearn.keypoints import poses_from_keypoints
+    from contactlearn.segmentation import segment
+
+    demo = _demo()
+    poses = poses_from_keypoints(demo.keypoints).poses
+    with pytest.raises(ValueError, match="tolerance: expected a positive number, got -1"):
+        segment(demo.t, poses, pose_kind="position", tolerance=-1)

@@ -7,6 +7,7 @@ from typing import Any, Literal
 
 from numpy.typing import ArrayLike
 
+from ..checks import positive
 from ..errors import FitError
 from ..keypoints import PoseKind
 from ..segments import Segmentation
@@ -20,6 +21,8 @@ METHODS: tuple[str, ...] = ("constraint", "gmm")
 def make_segmenter(method: Method = "constraint", **settings: Any) -> Any:
     """The segmenter of a method: ``"constraint"`` (:class:`ConstraintSegmenter`, the default) or
     ``"gmm"`` (the paper's :class:`~.gmm.GMMSegmenter`; imports scikit-learn)."""
+    if "tolerance" in settings:  # a model error the tracking is trusted to: a length > 0
+        positive("tolerance", settings["tolerance"])
     if method == "constraint":
         return ConstraintSegmenter(**settings)
     if method == "gmm":
