@@ -295,7 +295,8 @@ def with_glitches(
     n = demo.n_frames
     rows = np.sort(np.concatenate([np.arange(n), rng.choice(n, size=int(repeats * n), replace=False)]))
     keypoints = demo.keypoints[rows].copy()
-    bad = rng.choice(np.flatnonzero(np.diff(rows) > 0), size=zeros + 1, replace=False)
+    single = np.flatnonzero(np.bincount(rows, minlength=n)[rows] == 1)  # frames sent once
+    bad = rng.choice(single, size=zeros + 1, replace=False)
     keypoints[bad[:zeros], 0] = 0.0
     keypoints[bad[zeros], 0, 2] = 1e12
     return Demonstration.from_rows(demo.t[rows], keypoints, demo.labels[rows], source=demo.source)

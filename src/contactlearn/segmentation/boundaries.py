@@ -112,7 +112,7 @@ def holds(cls: type[Constraint], start: int, end: int, frames: Frames, rules: Bo
     settled = core & (frames.t >= frames.t[start] + rules.approach_time)
     if settled.sum() >= frames.min_frames:
         core = settled
-    (params,), _ = robust_params(cls, [core], [core], [frames])
+    (params,), _ = robust_params(cls, [core], [core], [frames], other_starts=False)
     distances = constraint_distances(cls, params, frames.poses)
     rows = max(cls.n_rows, 1)
     noise = np.sqrt(np.median(distances[core] ** 2) * rows / chi2_quantile(0.5, rows))

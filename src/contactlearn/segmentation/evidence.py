@@ -184,28 +184,64 @@ def _mode_fit(cls: type[Constraint], params: list[Params], task: list[Frames]) -
 
 
 def robust_params(
-    cls: type[Constraint], in_mode: list[Mask], seed: list[Mask], task: list[Frames], n_rounds: int = 3
+    cls: type[Constraint],
+    in_mode: list[Mask],
+    seed: list[Mask],
+    task: list[Frames],
+    n_rounds: int = 3,
+    *,
+    other_starts: bool = True,
 ) -> tuple[list[Params], list[Array]]:
     """Closed-form fit on ``seed``, refitted on the mode's frames it explains (the better half
     while it explains fewer than half), so that frames of a neighbouring mode don't drag it.
     One geometry for all the demonstrations, each with its own ``nuisance`` parameters
-    (:meth:`~contactlearn.constraints.Constraint.initial_guess_grouped`).
+    (:meth:`~contactlearn.constraints.Constraint.initial_guess_grouped`). The same is started
+    from the middle half, the first and the last half of the mode's frames as well (a mode
+    whose ends hold a neighbour's frames), and the start whose fit leaves the fewest moving
+    DOFs undescribed wins (unless not ``other_starts``).
 
     Returns the parameters and the distances [m] of the mode's frames, per demonstration.
     """
     inside = np.concatenate([f.poses[m] for f, m in zip(task, in_mode, strict=True)])
     groups = np.concatenate([np.full(int(m.sum()), d) for d, m in enumerate(in_mode)])
-    used = np.concatenate([s[m] for s, m in zip(seed, in_mode, strict=True)])
+    moving = np.concatenate([f.evidence[m] for f, m in zip(task, in_mode, strict=True)])
+    given = np.concatenate([s[m] for s, m in zip(seed, in_mode, strict=True)])
+    best = None
+    for used in [given, *(_parts(groups) if other_starts else [])]:
+        params, distances = _trimmed_closed_form(cls, inside, groups, used, task, n_rounds)
+        cost = float(np.sum(moving * _undescribed_dofs(cls, distances, task[0])))
+        if best is None or cost < best[0]:
+            best = (cost, params, distances)
+    _, params, distances = best
+    return params, [distances[groups == d] for d in range(len(task))]
+
+
+def _parts(groups: Array) -> list[Mask]:
+    """The middle half, the first half and the last half of each demonstration's frames."""
+    position = np.zeros(len(groups))
+    for g in np.unique(groups):
+        index = np.flatnonzero(groups == g)
+        position[index] = np.linspace(0.0, 1.0, len(index))
+    return [(position >= 0.25) & (position <= 0.75), position <= 0.5, position >= 0.5]
+
+
+def _trimmed_closed_form(cls: type[Constraint], inside: Array, groups: Array, used: Mask, task: list[Frames],
+                         n_rounds: int) -> tuple[list[Params], Array]:  # fmt: skip
     tolerance, keypoints = task[0].tolerance, task[0].keypoints
+    distances = np.zeros(len(inside))
+    params = cls.initial_guess_grouped(inside, groups, len(task), keypoints)
     for _ in range(n_rounds):
+        if used.sum() < max(cls.n_params(), 3):
+            break
         params = cls.initial_guess_grouped(inside[used], groups[used], len(task), keypoints)
-        distances = np.empty(len(inside))
         for d, p in enumerate(params):
             distances[groups == d] = constraint_distances(cls, p, inside[groups == d])
         used = distances <= max(np.median(distances), tolerance)
-        if used.sum() < max(cls.n_params(), 3):
-            break
-    return params, [distances[groups == d] for d in range(len(task))]
+    else:
+        return params, distances
+    for d, p in enumerate(params):
+        distances[groups == d] = constraint_distances(cls, p, inside[groups == d])
+    return params, distances
 
 
 def point_tracks(poses: Array, keypoints: ArrayLike | None) -> Array:
