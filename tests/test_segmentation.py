@@ -26,7 +26,7 @@ from contactlearn.segmentation import (
     projected_weights,
     segment,
 )
-from contactlearn.segmentation.boundaries import _edge_of_run
+from contactlearn.segmentation.boundaries import edge_of_run
 
 RATE = 25.0  # [Hz]
 NOISE = 0.001  # keypoint noise [m]
@@ -158,9 +158,9 @@ def test_a_run_of_frames_ends_at_a_break_not_at_a_glitch():
     holds = np.ones(20, dtype=bool)
     holds[[12, 13]] = False  # a 0.08 s glitch
     holds[2:9] = False  # a 0.24 s break
-    assert _edge_of_run(holds, 19, -1, t, 0.2) == 9
-    assert _edge_of_run(holds, 9, +1, t, 0.2) == 19
-    assert _edge_of_run(holds, 19, -1, t, 0.04) == 14
+    assert edge_of_run(holds, 19, -1, t, 0.2) == 9
+    assert edge_of_run(holds, 9, +1, t, 0.2) == 19
+    assert edge_of_run(holds, 19, -1, t, 0.04) == 14
 
 
 def test_given_number_of_modes_is_kept_and_scored_alone():

@@ -34,6 +34,7 @@ from .constraints.select import select_constraint
 from .demonstration import Demonstration, load_demo
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .segmentation import ConstraintSegmenter, PoseTrack
+from .segmentation.boundaries import edge_of_run
 from .segmentation.constraint import mode_penalty
 from .segmentation.evidence import constraint_distances, robust_params
 
@@ -135,7 +136,8 @@ def candidates(demo: Demonstration, *, name: str | None = None, max_modes: int =
     labels = {}
     for m, cost in costs.items():
         if np.isfinite(cost):
-            labels[m] = ConstraintSegmenter(n_modes=m, **settings).fit(track).labels_[0]
+            same = {**settings, "tolerance": auto.tolerance_}
+            labels[m] = ConstraintSegmenter(n_modes=m, **same).fit(track).labels_[0]
     costs = {m: c for m, c in costs.items() if m in labels}
     reference = None if demo.labels is None else demo.labels[kp.kept]
     return FileCandidates(name or Path(demo.source).stem, demo, kp, t, reference, costs, labels, unit)
@@ -206,12 +208,14 @@ def load_shared(data_dir: Path, names: Sequence[str] | None = None, **settings) 
 # --- where the geometry says a contact begins ----------------------------------------------------
 
 
-def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997) -> tuple[float, float]:
+def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997,
+                    break_time: float = 0.2) -> tuple[float, float]:  # fmt: skip
     """Where the frames before a labelled contact already lie on its constraint.
 
     The stage's constraint (the type :func:`select_constraint` gives its labelled frames,
     fitted robustly to them) is followed back from the label's start while frames stay within
-    the ``probability`` quantile of its residual noise; returns (the time that reaches [s,
+    the ``probability`` quantile of its residual noise (lapses shorter than ``break_time`` [s]
+    being glitches, as in the segmentation's boundaries); returns (the time that reaches [s,
     from the recording's start], how far the object's origin travels meanwhile [m]).
     """
     from .constraints import get_constraint
@@ -230,9 +234,7 @@ def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997
     noise = np.sqrt(np.median(distances[in_stage] ** 2) * rows / chi2_quantile(0.5, rows))
     on = distances <= noise * np.sqrt(chi2_quantile(probability, rows) / rows)
     first = int(np.argmax(in_stage))
-    start = first
-    while start > 0 and on[start - 1]:
-        start -= 1
+    start = edge_of_run(on, first, -1, f.t, break_time)
     origin = f.poses.poses[:, :3, 3]
     travel = float(np.sum(np.linalg.norm(np.diff(origin[start : first + 1], axis=0), axis=1)))
     return float(f.t[start] - f.t[0]), travel

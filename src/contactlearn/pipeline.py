@@ -147,7 +147,7 @@ def fit_task(
                 known=known.get(index),
                 groups=groups,
                 random_state=random_state,
-                tolerance=max_deviation,  # the error the tracking itself is trusted to
+                tolerance=_tolerance(results, max_deviation),
             )
         else:
             fit = fit_constraint(
@@ -176,6 +176,13 @@ def _check_moves(demo: Demonstration, max_deviation: float) -> None:
                f"of where they are, under the {max_deviation * 1e3:g} mm the tracking is trusted to "
                "(--max-deviation)")  # fmt: skip
         raise FitError(msg)
+
+
+def _tolerance(results: Sequence[DemoResult], max_deviation: float) -> float:
+    """[m] the model error the type selection tolerates: what the tracking is trusted to (the
+    rigidity gate), or as much as the segmentation found the contacts to scatter."""
+    found = [r.segmentation.tolerance for r in results if r.segmentation.tolerance is not None]
+    return max([max_deviation, *found])
 
 
 def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:

@@ -33,12 +33,16 @@ class Segmentation:
     scores : dict[int, float]
         Model-selection score of each candidate number of modes (lower is better; ``inf`` for a
         rejected count); only the given count when one was given.
+    tolerance : float [m] or None
+        The model error the segmentation allowed a constraint (the given one, or larger where
+        the contacts scatter more about their geometry); None when not segmented by constraints.
     """
 
     labels: Labels
     weights: Array
     n_modes: int
     scores: dict[int, float] = field(default_factory=dict)
+    tolerance: float | None = None
 
     def boundaries(self) -> Labels:
         """Frame indices where a new mode starts, (M - 1,)."""

@@ -48,7 +48,7 @@ def place_boundaries(labels: Labels, types: list[str], frames: Frames, rules: Bo
     ends = starts[1:] + [len(labels)]
     settled = free_motion_end(frames, starts[0], ends[0])
     holding, fitted = holds(classes[0], starts[0], ends[0], frames, rules)
-    approach = _edge_of_run(holding, int(np.argmax(fitted)), -1, frames.t, rules.break_time)
+    approach = edge_of_run(holding, int(np.argmax(fitted)), -1, frames.t, rules.break_time)
     if spread(frames, fitted) < rules.min_motion:  # its constraint is hardly determined
         starts[0] = settled
     else:
@@ -57,10 +57,10 @@ def place_boundaries(labels: Labels, types: list[str], frames: Frames, rules: Bo
     for k in range(1, len(starts)):
         if classes[k].dof_removed == classes[k - 1].dof_removed:
             holding, _ = holds(classes[k - 1], starts[k - 1], starts[k], frames, rules)
-            broken = _edge_of_run(holding, starts[k] - 1, +1, frames.t, rules.break_time) + 1
+            broken = edge_of_run(holding, starts[k] - 1, +1, frames.t, rules.break_time) + 1
             broken = min(broken, ends[k] - frames.min_frames)  # the next mode keeps its frames
             holding, fitted = holds(classes[k], max(broken, starts[k]), ends[k], frames, rules)
-            begun = _edge_of_run(holding, int(np.argmax(fitted)), -1, frames.t, rules.break_time)
+            begun = edge_of_run(holding, int(np.argmax(fitted)), -1, frames.t, rules.break_time)
             starts[k] = max(broken, begun)
     return labels_from_boundaries(_clip_starts(starts, labels, frames), len(labels))
 
@@ -120,7 +120,7 @@ def holds(cls: type[Constraint], start: int, end: int, frames: Frames, rules: Bo
     return distances <= threshold, core
 
 
-def _edge_of_run(holding: Mask, begin: int, step: int, t: Array, break_time: float) -> int:
+def edge_of_run(holding: Mask, begin: int, step: int, t: Array, break_time: float) -> int:
     """Walking from frame ``begin`` by ``step`` (-1 or +1), the last frame that holds before
     frames stop holding for ``break_time`` [s] (shorter lapses are glitches)."""
     edge, lapse_from = begin, None

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..constraints.base import AXIS_POINT_SPACING
 from ..keypoints import PoseKind
 from ..segments import Array, Labels
 from .evidence import point_tracks
@@ -98,6 +99,7 @@ def _segment_fits(poses: Array, grid: Labels, pose_kind: PoseKind, keypoints):
         centred[:, :3, 3] = origin
         yield 2, _plane_pair_ms(point_tracks(centred, keypoints), grid)
         yield 3, _fixed_point_ms(poses[:, :3, :3], origin, grid)
+        yield 5, _fixed_axis_ms(poses[:, :3, :3], origin, grid)
 
 
 def _sphere_ms(p: Array, grid: Labels) -> Array:
@@ -118,6 +120,25 @@ def _fixed_point_ms(R: Array, p: Array, grid: Labels) -> Array:
         return np.full(x.shape[:-1], 3.0)
 
     return _least_squares_ms(rows, -p, grid, three_rows)
+
+
+def _fixed_axis_ms(R: Array, p: Array, grid: Labels) -> Array:
+    """A fixed object axis (a hinge: every point of a line stays put): ms per row of its points.
+
+    The fixed points ``(q, c)`` solve ``[R, -I, p] (q, c, 1) = 0``; along a hinge's axis a whole
+    line does, so the stacked system has two near-null directions: the fixed point (the
+    smallest eigenvalue of its Gram matrix per segment, over its rows) and the axis direction
+    ``(u, R u)`` (the second smallest, per unit step along it), which moves the hinge's second
+    point ``AXIS_POINT_SPACING`` away; the mean of the two points' squared residuals.
+    """
+    rows = np.concatenate([R, -np.broadcast_to(np.eye(3), R.shape), p[:, :, None]], axis=2)  # (N, 3, 7)
+    gram = _segment_sums(np.einsum("nri,nrj->nij", rows, rows), grid)
+    count = np.maximum(grid[None, :] - grid[:, None], 1).astype(np.float64)
+    start, end = np.triu_indices(len(grid), k=1)
+    out = np.full((len(grid), len(grid)), np.inf)
+    smallest = np.linalg.eigvalsh(gram[start, end])[:, :2] / (3.0 * count[start, end, None])
+    out[start, end] = smallest[:, 0] + AXIS_POINT_SPACING**2 * smallest[:, 1]
+    return out
 
 
 def _least_squares_ms(rows: Array, target: Array, grid: Labels, scale) -> Array:

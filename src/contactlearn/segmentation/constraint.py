@@ -10,11 +10,12 @@ import numpy as np
 
 from ..checks import positive
 from ..constraints import CONSTRAINT_TYPES, Constraint, get_constraint
+from ..constraints.base import chi2_quantile
 from ..errors import FitError
 from ..segments import Array, Labels, Segmentation
 from .boundaries import BoundaryRules, place_boundaries
 from .changepoint import changepoint_labels
-from .evidence import Frames, best_fit, frame_costs, motion_evidence, plausible, refit, time_weights
+from .evidence import Frames, ModeFit, best_fit, frame_costs, motion_evidence, plausible, refit, time_weights
 from .labels import contiguous_labels
 from .settings import Settings
 from .track import PoseTrack, as_tracks, candidate_counts
@@ -140,15 +141,11 @@ class ConstraintSegmenter(Settings):
         """
         self._check_settings()
         tracks = as_tracks(X)
-        task = [self._frames(track) for track in tracks]
-        coarse = [self._coarse(frames, track) for frames, track in zip(task, tracks, strict=True)]
-        counts = sorted(set.intersection(*(set(labels) for labels, _ in coarse)))
-        if not counts:
-            msg = "segment: the demonstrations hold no common number of modes"
-            raise FitError(msg)
-        types = self._candidate_types(tracks[0])
-        cells = [cell for _, cell in coarse]
-        results = {m: self._refine([labels[m] for labels, _ in coarse], task, types, cells) for m in counts}
+        results, task = self._search(tracks, self.tolerance)
+        error = _model_error(results)
+        if self.noise_factor * error > self.tolerance:  # the data scatter more than the gate allows
+            results, task = self._search(tracks, self.noise_factor * error)
+        self.tolerance_ = task[0].tolerance
         self.scores_ = {m: result.score for m, result in results.items()}
         self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
         best = results[self.n_modes_]
@@ -160,13 +157,26 @@ class ConstraintSegmenter(Settings):
         self.weights_ = [np.eye(self.n_modes_)[labels] for labels in self.labels_]
         return self
 
+    def _search(self, tracks: list[PoseTrack], tolerance: float) -> tuple[dict[int, _Result], list[Frames]]:
+        """The refined, scored segmentation for every common count, with this tolerance [m]."""
+        task = [self._frames(track, tolerance) for track in tracks]
+        coarse = [self._coarse(frames, track) for frames, track in zip(task, tracks, strict=True)]
+        counts = sorted(set.intersection(*(set(labels) for labels, _ in coarse)))
+        if not counts:
+            msg = "segment: the demonstrations hold no common number of modes"
+            raise FitError(msg)
+        types = self._candidate_types(tracks[0])
+        cells = [cell for _, cell in coarse]
+        results = {m: self._refine([labels[m] for labels, _ in coarse], task, types, cells) for m in counts}
+        return results, task
+
     def fit_predict(self, X: PoseTrack | Sequence[PoseTrack], y: None = None) -> list[Labels]:
         """:meth:`fit`, returning ``labels_``."""
         return self.fit(X).labels_
 
     def segmentations(self) -> list[Segmentation]:
         """The fitted result as one :class:`Segmentation` per demonstration."""
-        return [Segmentation(labels, weights, self.n_modes_, dict(self.scores_))
+        return [Segmentation(labels, weights, self.n_modes_, dict(self.scores_), self.tolerance_)
                 for labels, weights in zip(self.labels_, self.weights_, strict=True)]  # fmt: skip
 
     # --- stages -------------------------------------------------------------------------------
@@ -181,7 +191,7 @@ class ConstraintSegmenter(Settings):
                                  scale=self.min_motion)  # fmt: skip
         return moving * time_weights(track.t, self.max_gap)
 
-    def _frames(self, track: PoseTrack) -> Frames:
+    def _frames(self, track: PoseTrack, tolerance: float) -> Frames:
         return Frames(
             t=track.t,
             poses=track.poses,
@@ -189,7 +199,7 @@ class ConstraintSegmenter(Settings):
             evidence=self._evidence(track),
             n_dof=track.n_dof,
             pose_kind=track.pose_kind,
-            tolerance=self.tolerance,
+            tolerance=tolerance,
             min_duration=self.min_duration,
             min_frames=self.min_frames,
             max_gap=self.max_gap,
@@ -201,7 +211,7 @@ class ConstraintSegmenter(Settings):
         counts = candidate_counts(self.n_modes, self.max_modes, len(track.t), self.min_frames)
         coarse, cell = changepoint_labels(
             frames.t, frames.poses, frames.evidence, max_modes=max(counts), pose_kind=track.pose_kind,
-            keypoints=frames.keypoints, tolerance=self.tolerance, min_duration=self.min_duration,
+            keypoints=frames.keypoints, tolerance=frames.tolerance, min_duration=self.min_duration,
             min_frames=self.min_frames,
         )  # fmt: skip
         fitting = {m: coarse[m] for m in counts if m in coarse}
@@ -249,7 +259,8 @@ class ConstraintSegmenter(Settings):
         score = cost + (n_modes - 1) * penalty
         if not plausible(fits, labels, task, self.min_explained):
             score = np.inf
-        return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits])
+        errors = [_robust_rms(fit, [lab == m for lab in labels]) for m, fit in enumerate(fits, 1)]
+        return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits], errors)
 
 
 @dataclass(frozen=True)
@@ -257,6 +268,23 @@ class _Result:
     score: float
     labels: list[Labels]  # per demonstration
     types: list[str]
+    errors: list[float]  # [m] each constrained mode's robust rms distance from its constraint
+
+
+def _model_error(results: dict[int, _Result]) -> float:
+    """[m] the median, over the constrained modes of every plausible count, of their robust rms
+    distances from their constraints: how far contacts scatter about their geometry in these
+    demonstrations (0 if no count has a contact)."""
+    errors = [e for r in results.values() if np.isfinite(r.score) for e in r.errors]
+    return float(np.median(errors)) if errors else 0.0
+
+
+def _robust_rms(fit: ModeFit, in_mode: list[np.ndarray]) -> float:
+    """[m] rms distance of a mode's frames from its constraint, from their median (robust to
+    the frames of a neighbouring mode): ``sqrt(median(d^2) rows / chi2_rows(0.5))``."""
+    distances = np.concatenate([d[m] for d, m in zip(fit.distances, in_mode, strict=True)])
+    rows = max(fit.constraint.n_rows, 1)
+    return float(np.sqrt(np.median(distances**2) * rows / chi2_quantile(0.5, rows)))
 
 
 def mode_penalty(min_duration: float, t: Array, n_dof: int) -> float:
