@@ -18,7 +18,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -191,6 +191,17 @@ def simulate_calibration(env: SimEnv, *, bootstrap: int = 0, **options) -> SimCa
     calibration = calibrate_camera(detections, views.board, size, T_tcp_in_base=views.T_tcp_reported,
                                    bootstrap=bootstrap)  # fmt: skip
     return SimCalibration(views, calibration, calibration_errors(calibration, views))
+
+
+def calibrated_camera(env: SimEnv, camera: PinholeCamera, *, n_poses: int = 20, seed: int = 0):
+    """The camera as the robot knows it after calibrating it in ``env``: ``camera`` (the truth,
+    which renders the images) with its intrinsics, distortion and ``T_camera_in_tcp`` replaced by
+    the calibrated ones. Returns (that camera, the :class:`SimCalibration`)."""
+    run = simulate_calibration(env, camera=camera, n_poses=n_poses, seed=seed)
+    found = run.calibration.camera
+    fields = ("fx", "fy", "cx", "cy", "distortion", "T_camera_in_tcp")
+    believed = replace(camera, **{name: getattr(found, name) for name in fields})
+    return believed, run
 
 
 def calibration_errors(calibration: Calibration, views: CalibrationViews) -> dict[str, float]:
