@@ -140,3 +140,39 @@ def test_bad_input_is_a_one_line_error_and_writes_nothing(pictures, capsys, tmp_
     lines = err.strip().splitlines()
     assert code == 1 and len(lines) == 1 and lines[0].startswith("error: "), err
     assert re.search(match, lines[0]) and not out.exists()
+
+
+def test_tcp_poses_from_a_recordings_tf_at_each_images_stamp(pictures, capsys, tmp_path):
+    """The robot stands 0.4 s at each of the 12 poses and moves 0.2 s between them, tf at 100 Hz;
+    each image is named by its stamp, one taken while the robot moves."""
+    from test_bags import T0, BagContent, S, write_bag  # the bag writer of the bag tests
+
+    names, _ = pictures
+    poses = viewing_poses(BOARD, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=12, seed=5)
+    content, stamps = BagContent(), []
+    for i, T in enumerate(poses):
+        start = T0 + i * 6 * S // 10
+        for k in range(40):  # standing still
+            content.tf.append((start + k * S // 100, [(start + k * S // 100, "base", "tool0_controller", T)]))
+        stamps.append(start + 2 * S // 10)
+        if i + 1 < len(poses):  # moving on: halfway for 0.2 s
+            halfway = pose_from_rotation_translation(T[:3, :3], (T[:3, 3] + poses[i + 1][:3, 3]) / 2)
+            for k in range(40, 60):
+                content.tf.append(
+                    (start + k * S // 100, [(start + k * S // 100, "base", "tool0_controller", halfway)])
+                )
+    bag = write_bag(tmp_path / "recording", "mcap", content)
+    images = []
+    for stamp, name in zip([*stamps, stamps[0] + 4 * S // 10], [*names, names[0]], strict=True):
+        images.append(tmp_path / f"{stamp}.png")
+        images[-1].write_bytes(Path(name).read_bytes())
+    out = tmp_path / "camera.json"
+    code, stdout, err = _run(
+        capsys, "calibrate", *images, *BOARD_ARGS, "--tcp-poses", bag, "-o", out, "--bootstrap", 0
+    )
+    assert code == 0, err
+    assert f"{images[-1]}: not used: the robot moves" in err and "T_camera_in_tcp" in stdout
+    X = PinholeCamera.load(out).T_camera_in_tcp
+    assert np.linalg.norm(X[:3, 3] - T_CAMERA_IN_TCP[:3, 3]) < 1e-3
+    code, _, err = _run(capsys, "calibrate", *names[:3], *BOARD_ARGS, "--tcp-poses", bag, "-o", out)
+    assert code == 1 and "an image's file name is its ROS time in nanoseconds" in err

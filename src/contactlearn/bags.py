@@ -2,7 +2,8 @@
 
 :func:`read_wrench_recording` returns the F/T sensor's wrench stream together with the TCP pose
 from ``/tf`` (and ``/tf_static``), interpolated to the wrench stamps, as a
-:class:`WrenchRecording`; :func:`load_object_to_tcp` reads the object-to-TCP transform that turns
+:class:`WrenchRecording`; :func:`read_tcp_poses` the TCP pose alone at given stamps (a camera's
+images); :func:`load_object_to_tcp` reads the object-to-TCP transform that turns
 the TCP pose into the object pose; :func:`replay_recording` runs the contact monitor over a
 recording, sample by sample, as it would have run online.
 
@@ -174,6 +175,37 @@ def read_wrench_recording(
         sensor_frame=_frame(sensor_frame or tcp_frame),
         n_dropped=int(np.count_nonzero(~inside)),
     )
+
+
+def read_tcp_poses(
+    path: str | Path,
+    stamps_ns: Sequence[int],
+    *,
+    tf_topic: str = "/tf",
+    tf_static_topic: str = "/tf_static",
+    base_frame: str = "base",
+    tcp_frame: str = "tool0_controller",
+) -> tuple[Array, NDArray[np.bool_]]:
+    """The TCP pose from a recording's tf at given times (e.g. the stamps of camera images).
+
+    Parameters
+    ----------
+    path : a ROS 1 ``.bag``, a ROS 2 bag directory, or a ``.db3`` / ``.mcap`` file
+    stamps_ns : (N,) ROS times [ns]
+    tf_topic, tf_static_topic, base_frame, tcp_frame : as :func:`read_wrench_recording`
+
+    Returns
+    -------
+    T_tcp_in_base : (N, 4, 4) [m], interpolated (position linearly, rotation by SLERP)
+    inside : (N,) bool, whether each stamp lies within the tf chain's time span
+    """
+    path = Path(path)
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    with _open_bag(path) as reader:
+        topics = _present(reader, path, [tf_topic, tf_static_topic])
+        connections = _connections(reader, path, topics, TF_TYPE)
+        tf = _TfTree.from_messages(_deserialized(reader, connections, path), static_topic=tf_static_topic)
+    return tf.lookup(base_frame, tcp_frame, stamps, where=path)
 
 
 def load_object_to_tcp(spec: str | Path) -> Array:

@@ -4,7 +4,12 @@ Pose files, one 4x4 ``T_tcp_in_base`` [m] per image, in the images' order:
 
 - CSV: a header ``T00,T01,...,T33`` (the matrix row by row), optionally with an ``image`` column
   first naming each row's image file (then rows are matched to images by file name);
-- NPZ: an array ``T_tcp_in_base`` (N, 4, 4), optionally ``images`` (N,) file names.
+- NPZ: an array ``T_tcp_in_base`` (N, 4, 4), optionally ``images`` (N,) file names;
+- a ROS 1 / ROS 2 / MCAP recording with ``/tf``: the TCP pose at each image's stamp, the image
+  files being named by their ROS time in nanoseconds (``1702912345123456789.png``, as frames
+  exported from a bag are named). The robot must stand still for its images: an image where
+  the TCP moves by more than :data:`STILL_MOTION` within :data:`STILL_WINDOW` of its stamp is
+  left out (motion blur, and a few ms between the image's and tf's clocks, would spoil it).
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ from ..geometry import check_poses
 
 Array = NDArray[np.float64]
 POSE_COLUMNS = tuple(f"T{i}{j}" for i in range(4) for j in range(4))
+#: An image is taken standing still when the TCP moves less than 0.5 mm and 0.05° within 50 ms
+#: either side of its stamp (0.6 px at 0.5 m with a 615 px focal length; 5 mm/s, 0.5°/s).
+STILL_WINDOW = 0.05
+STILL_MOTION = (5e-4, np.radians(0.05))
 
 
 def read_images(paths: Sequence[str | os.PathLike[str]]) -> list[NDArray[np.uint8]]:
@@ -41,8 +50,14 @@ def read_images(paths: Sequence[str | os.PathLike[str]]) -> list[NDArray[np.uint
     return images
 
 
+def is_recording(path: str | os.PathLike[str]) -> bool:
+    """Whether a pose source is a ROS recording (a ``.bag``, ``.db3``, ``.mcap`` file or a folder)."""
+    return Path(path).is_dir() or Path(path).suffix.lower() in (".bag", ".db3", ".mcap")
+
+
 def read_tcp_poses(path: str | os.PathLike[str], images: Sequence[str | os.PathLike[str]]) -> Array:
-    """(N, 4, 4) TCP pose in the base frame [m] for each of the N images, from a CSV or NPZ file.
+    """(N, 4, 4) TCP pose in the base frame [m] for each of the N images, from a CSV or NPZ file
+    (for a recording, see :func:`read_tcp_poses_from_bag`).
 
     Raises
     ------
@@ -68,6 +83,55 @@ def read_tcp_poses(path: str | os.PathLike[str], images: Sequence[str | os.PathL
         msg = f"{path}: {len(poses)} TCP poses for {len(images)} images; expected one pose per image"
         raise CalibrationError(msg)
     return poses
+
+
+def read_tcp_poses_from_bag(
+    path: str | os.PathLike[str],
+    images: Sequence[str | os.PathLike[str]],
+    *,
+    base_frame: str = "base",
+    tcp_frame: str = "tool0_controller",
+) -> tuple[Array, dict[str, str]]:
+    """The TCP pose in the base frame [m] at each image's stamp (its file name [ns]), from ``/tf``.
+
+    Returns
+    -------
+    T_tcp_in_base : (N, 4, 4), for every image (those left out included)
+    left_out : image -> why it cannot be used (outside the recording's tf, the robot moving)
+    """
+    from ..bags import read_tcp_poses as tf_at
+
+    stamps = np.array([_stamp(path, image) for image in images], dtype=np.int64)
+    window = int(STILL_WINDOW * 1e9)
+    T, inside = tf_at(path, np.concatenate([stamps, stamps - window, stamps + window]),
+                      base_frame=base_frame, tcp_frame=tcp_frame)  # fmt: skip
+    at, before, after = np.split(T, 3)
+    moved = np.maximum(_motion(at, before), _motion(at, after))
+    left_out = {}
+    for i, image in enumerate(images):
+        if not inside[i]:
+            left_out[str(image)] = f"its stamp lies outside the tf of {path}"
+        elif np.any(moved[i] > STILL_MOTION):
+            motion = f"{moved[i, 0] * 1e3:.1f} mm, {np.degrees(moved[i, 1]):.2f} deg"
+            left_out[str(image)] = f"the robot moves {motion} within {STILL_WINDOW * 1e3:.0f} ms of it"
+    return at, left_out
+
+
+def _stamp(path: str | os.PathLike[str], image: str | os.PathLike[str]) -> int:
+    stem = Path(image).stem
+    if not stem.isdigit():
+        msg = (f"{image}: with TCP poses from the recording {path}, an image's file name is its ROS "
+               f"time in nanoseconds (e.g. 1702912345123456789.png), got {stem!r}")  # fmt: skip
+        raise CalibrationError(msg)
+    return int(stem)
+
+
+def _motion(a: Array, b: Array) -> Array:
+    """(N, 2) [m, rad] how far poses b are from poses a (N, 4, 4): distance, angle."""
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.from_matrix(np.einsum("nji,njk->nik", a[:, :3, :3], b[:, :3, :3])).magnitude()
+    return np.column_stack([np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1), turn])
 
 
 def _matched(

@@ -46,9 +46,14 @@ def add(sub: argparse._SubParsersAction) -> None:
     board.add_argument("--legacy-charuco", action="store_true", help="a ChArUco board drawn by OpenCV < 4.6")
     p.add_argument(
         "--tcp-poses",
-        metavar="POSES.csv|npz",
-        help="the robot's TCP pose in the base frame at each image (CSV columns [image,]T00..T33, or NPZ "
-        "array T_tcp_in_base): then the hand-eye T_camera_in_tcp is calibrated too",
+        metavar="POSES.csv|npz|BAG",
+        help="the robot's TCP pose in the base frame at each image (CSV columns [image,]T00..T33, NPZ "
+        "array T_tcp_in_base, or a recording's /tf at each image's stamp, its file name in ns): then "
+        "the hand-eye T_camera_in_tcp is calibrated too",
+    )
+    p.add_argument("--base-frame", default="base", help="with a recording: the tf frame of the robot base")
+    p.add_argument(
+        "--tcp-frame", default="tool0_controller", help="with a recording: the tf frame of the TCP"
     )
     p.add_argument(
         "--method",
@@ -98,7 +103,7 @@ def _squares(text: str) -> tuple[int, int]:
 
 def _run(args: argparse.Namespace) -> None:
     from ..calibration import Board, calibrate_camera, find_boards
-    from ..calibration.inputs import read_images, read_tcp_poses
+    from ..calibration.inputs import read_images
     from ..fileio import write_text_atomic
 
     if args.board == "checkerboard" and args.marker_size is not None:
@@ -112,13 +117,13 @@ def _run(args: argparse.Namespace) -> None:
     output = output_file(args.output)
     report = None if args.report is None else output_file(args.report, flag="--report")
     plot = plot_file(args.plot, default_name="calibration.png")
-    poses = None if args.tcp_poses is None else read_tcp_poses(args.tcp_poses, args.images)
+    names, poses = _poses(args)
     if poses is not None:
         board.check_numbering()  # before the search of every image
-    images = read_images(args.images)
-    detections, size = find_boards(images, board, names=args.images)
+    images = read_images(names)
+    detections, size = find_boards(images, board, names=names)
     calibration = calibrate_camera(
-        detections, board, size, T_tcp_in_base=poses, names=args.images, method=args.method,
+        detections, board, size, T_tcp_in_base=poses, names=names, method=args.method,
         distortion=args.distortion, max_obliquity=math.radians(args.max_obliquity),
         bootstrap=args.bootstrap, random_state=args.seed,
     )  # fmt: skip
@@ -133,6 +138,23 @@ def _run(args: argparse.Namespace) -> None:
     calibration.camera.save(output)
     for line in summary(calibration):
         result(line)
+
+
+def _poses(args: argparse.Namespace) -> tuple[list[str], np.ndarray | None]:
+    """The images to use and their TCP poses (None without --tcp-poses); images taken while the
+    robot moved, or outside the recording, are left out (and said)."""
+    from ..calibration.inputs import is_recording, read_tcp_poses, read_tcp_poses_from_bag
+
+    if args.tcp_poses is None:
+        return list(args.images), None
+    if not is_recording(args.tcp_poses):
+        return list(args.images), read_tcp_poses(args.tcp_poses, args.images)
+    poses, left_out = read_tcp_poses_from_bag(args.tcp_poses, args.images, base_frame=args.base_frame,
+                                              tcp_frame=args.tcp_frame)  # fmt: skip
+    for name, reason in left_out.items():
+        say(f"{name}: not used: {reason}")
+    keep = [i for i, name in enumerate(args.images) if name not in left_out]
+    return [args.images[i] for i in keep], poses[keep]
 
 
 def summary(calibration) -> list[str]:
