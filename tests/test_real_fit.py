@@ -197,8 +197,6 @@ def test_selection_on_pooled_automatic_segmentation(data_dir, names, expected):
 
 
 AUTO_MISSES = {
-    "plug_2": "63-frame free mode: radius held-out 2.99 mm < 3 mm",
-    "plug_less_3": "free space on a sphere: held-out 1.4 mm < 3 mm",
     "plug_threading_2": "back-pivot contact held-out 7.4 mm > 3 mm",
 }
 

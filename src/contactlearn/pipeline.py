@@ -139,7 +139,9 @@ def fit_task(
     fits, scores = [], []
     for index in range(count):
         frames, groups = _pooled_mode(results, index)
-        if types is None:
+        if types is None and index == 0:  # free space, as the segmentation's model has it
+            fit, score = fit_constraint("free", frames), {}
+        elif types is None:
             fit, score = select_constraint(
                 frames,
                 pose_kind=pose_kind,
@@ -271,6 +273,11 @@ def _segmentation_from_labels(demo: Demonstration, kp: KeypointPoses) -> Segment
 
 def _check_known(known: dict[int, Mapping[str, ArrayLike]], count: int, types: list[str] | None) -> None:
     for index, params in known.items():
+        if index == 0 and types is None and params:
+            name = next(iter(params))
+            msg = (f"--known 0.{name}: mode 0 is free space (a demonstration starts in free motion); "
+                   "give its type with --constraints to hold one of its parameters")  # fmt: skip
+            raise FitError(msg)
         if not 0 <= index < count:
             name = next(iter(params), "?")
             msg = f"--known {index}.{name}: mode {index} does not exist (modes 0..{count - 1})"
