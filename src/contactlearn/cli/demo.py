@@ -77,6 +77,7 @@ def _run_demo(args: argparse.Namespace) -> None:
 
 
 def _demo_summary(document: dict) -> str:
+    """One line of the headline metrics, lengths in mm (metrics.json keeps its keys)."""
     keys = (
         "detection_accuracy",
         "transition_latency_ms",
@@ -85,11 +86,12 @@ def _demo_summary(document: dict) -> str:
         "plane_normal_error_deg",
         "max_force_n",
     )
-    parts = [
-        f"{k}={document[k]:.3g}" if isinstance(document[k], float) else f"{k}={document[k]}"
-        for k in keys
-        if k in document
-    ]
+    parts = []
+    for key in (k for k in keys if k in document):
+        value = document[key]
+        if key.endswith("_cm") and isinstance(value, float):
+            key, value = key.removesuffix("_cm") + "_mm", 10.0 * value
+        parts.append(f"{key}={value:.3g}" if isinstance(value, float) else f"{key}={value}")
     recoveries = [p["recovery_s"] for p in document.get("perturbations", [])]
     if recoveries:
         parts.append("recovery_s=" + ",".join("none" if r is None else f"{r:.2f}" for r in recoveries))

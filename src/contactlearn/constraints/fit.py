@@ -811,7 +811,7 @@ def _judge(cls: type[Constraint], covariance: dict[str, Array]) -> tuple[bool, s
         if name in unit and half > DIRECTION_TOLERANCE:
             loose.append(f"{name} (+-{np.degrees(half):.1f} deg)")
         elif name not in unit and half > LENGTH_TOLERANCE:
-            loose.append(f"{name} (+-{100 * half:.1f} cm)")
+            loose.append(f"{name} (+-{1000 * half:.0f} mm)")
     if not loose:
         return True, ""
     advice = (
