@@ -191,8 +191,19 @@ def test_controller_construction_errors():
     with pytest.raises(ValueError, match="desired wrench needs jacobian='twist'"):
         ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler)
     ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler, desired_wrench=False)
-    with pytest.raises(ValueError, match=r"T_object_in_tcp: expected a finite \(4, 4\)"):
+    with pytest.raises(ValueError, match=r"T_object_in_tcp: expected a homogeneous transform with shape \(4, 4\)"):
         ConstraintAwareController(model, np.eye(3))
+    rotation_block = "T_object_in_tcp: expected a rotation block"
+    with pytest.raises(ValueError, match=rotation_block):
+        ConstraintAwareController(model, np.zeros((4, 4)))
+    with pytest.raises(ValueError, match=rotation_block):
+        ConstraintAwareController(model, np.diag([2.0, 2.0, 2.0, 1.0]))  # scaled
+    with pytest.raises(ValueError, match=rotation_block):
+        ConstraintAwareController(model, np.diag([1.0, 1.0, -1.0, 1.0]))  # a reflection
+    with pytest.raises(ValueError, match="T_object_in_tcp: expected real numbers, got complex"):
+        ConstraintAwareController(model, np.eye(4) + 1e-3j)
+    with pytest.raises(ValueError, match="T_object_in_tcp: expected finite values"):
+        ConstraintAwareController(model, np.full((4, 4), np.nan))
     with pytest.raises(ValueError, match="approach_distance: expected a positive number"):
         ConstraintAwareController(model, T_OBJECT_IN_TCP, approach_distance=0.0)
 

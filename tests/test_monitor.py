@@ -328,11 +328,14 @@ def test_bad_samples_hold_the_last_mode_then_fall_back_to_free_space():
     ]
     assert [e.mode for e in held] == ["radius_1"] * 5 + ["free_space"] * 3
     assert all(not e.valid for e in held)
-    stale = monitor.update(stream.poses[1000], stream.wrenches[1000], t=0.0)
+    last = held[-1].t
+    stale = monitor.update(stream.poses[1000], stream.wrenches[1000], t=last)
     assert not stale.valid and "stale" in stale.reason
-    absurd = monitor.update(stream.poses[1000], np.array([5e3, 0, 0, 0, 0, 0]), t=10.0)
+    jump = monitor.update(stream.poses[1000], stream.wrenches[1000], t=0.0)
+    assert not jump.valid and "clock jump" in jump.reason and "history reset" in jump.reason
+    absurd = monitor.update(stream.poses[1000], np.array([5e3, 0, 0, 0, 0, 0]), t=0.002)
     assert not absurd.valid and "max_force" in absurd.reason
-    recovered = monitor.update(stream.poses[1000], stream.wrenches[1000], t=10.1)
+    recovered = monitor.update(stream.poses[1000], stream.wrenches[1000], t=0.004)
     assert recovered.valid and recovered.mode == "radius_1"
 
 

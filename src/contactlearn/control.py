@@ -34,10 +34,9 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import expm
 
 from .checks import non_negative, positive
-from .geometry import invert_pose, wrench_adjoint
+from .geometry import check_pose, invert_pose, wrench_adjoint
 from .model import Mode, TaskModel
 from .monitor import ContactMonitor, Estimate, MonitorBuffers
 
@@ -52,7 +51,11 @@ PAPER_ALPHA = {"cable": (12.0, 6.0), "rake": (4.0, 6.0)}
 #: others push back toward the side they were approached from.
 TENSION_TYPES = frozenset({"radius"})
 _INPUT_BOUND = 1e6  # inputs are clipped to this before integration, so the state stays finite
-_ADMITTANCE_INPUTS = 75
+_ADMITTANCE_INPUTS = 51
+#: A longer step advances the monitor's clock by this much only [s]: the monitor sees a gap
+#: (above its ``max_gap``) and restarts its history, and the clock stays exact afterwards
+#: (1e20 + 0.002 == 1e20 in floating point would make every later sample stale).
+_MAX_CLOCK_STEP = 1.0
 
 
 class AdmittanceController:
@@ -78,8 +81,8 @@ class AdmittanceController:
     Notes
     -----
     Each axis is the linear system ``M x'' + D x' + K x = K x_d + u`` with ``u = F - F_d`` held
-    over the step (zero-order hold), advanced by its exact transition matrix ``expm(A dt)``,
-    cached for the last ``dt``. The pose error is taken in the command frame: translation
+    over the step (zero-order hold), advanced by its exact transition matrix ``expm(A dt)``
+    (in closed form, so any ``dt`` costs the same). The pose error is taken in the command frame: translation
     ``R^T (p_d - p)`` and rotation ``vee(skew part of R^T R_d)`` (the rotation vector for small
     errors, saturating at 90 degrees). The step itself is one CasADi function evaluated in
     preallocated buffers.
@@ -104,14 +107,13 @@ class AdmittanceController:
         )
         self.velocity_limit = _positive_vector("velocity_limit", velocity_limit)
         self.max_dt = positive("max_dt", max_dt)
-        self._transition_dt = math.nan
         self._inputs = np.zeros(_ADMITTANCE_INPUTS)
         self._outputs = np.zeros(22)
         z = self._inputs
         self._pose, self._target = z[0:16].reshape(4, 4), z[16:32].reshape(4, 4)
         self._force, self._force_desired = z[32:38], z[38:44]
-        self._velocity, self._phi, self._dt = z[44:50], z[50:74].reshape(4, 6), z[74:75]
-        function = _admittance_function(self.stiffness, self.velocity_limit)
+        self._velocity, self._dt = z[44:50], z[50:51]
+        function = _admittance_function(self.stiffness, self.mass, self.damping, self.velocity_limit)
         self._buffer, self._evaluate = function.buffer()
         self._buffer.set_arg(0, memoryview(self._inputs))
         self._buffer.set_res(0, memoryview(self._outputs))
@@ -163,11 +165,7 @@ class AdmittanceController:
         dt = _usable_dt(dt)
         if dt == 0.0:
             return self._pose.copy()
-        dt = min(dt, self.max_dt)
-        if dt != self._transition_dt:
-            self._phi[...] = _transition(self.stiffness, self.mass, self.damping, dt)
-            self._transition_dt = dt
-            self._dt[0] = dt
+        self._dt[0] = min(dt, self.max_dt)
         with np.errstate(all="ignore"):  # overflowing sums just mark the input non-finite
             _assign(self._target, T_target, self._pose)
             _assign(self._force, wrench, 0.0)
@@ -345,10 +343,7 @@ class ConstraintAwareController:
             msg = "monitor: the desired wrench needs jacobian='twist' (J.T lam a physical wrench)"
             raise ValueError(msg)
         self.model = model
-        T = np.array(T_object_in_tcp, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            msg = f"T_object_in_tcp: expected a finite (4, 4) transform, got shape {T.shape}"
-            raise ValueError(msg)
+        T = check_rigid_transform(T_object_in_tcp, "T_object_in_tcp")
         self.T_object_in_tcp = T
         self._T_tcp_in_object = invert_pose(T)
         self.alpha = non_negative("alpha", alpha)
@@ -396,7 +391,9 @@ class ConstraintAwareController:
         self.admittance.reset(None)
         self._time = 0.0
 
-    def step(self, T_tcp_in_base: ArrayLike, wrench_tcp: ArrayLike, dt: float) -> ControlOutput:
+    def step(
+        self, T_tcp_in_base: ArrayLike, wrench_tcp: ArrayLike, dt: float, *, t: float | None = None
+    ) -> ControlOutput:
         """One control cycle; never raises on a bad sample.
 
         Parameters
@@ -404,7 +401,12 @@ class ConstraintAwareController:
         T_tcp_in_base : (4, 4) measured TCP pose in base [m]
         wrench_tcp : (6,) [N, N m] measured external wrench at the TCP, TCP axes
         dt : float
-            Time since the previous step [s].
+            Time since the previous step [s] (the admittance integrates at most its
+            ``max_dt``; a non-finite or negative one: no motion).
+        t : float, optional
+            The sample's stamp [s], for the monitor's clock (see
+            :class:`~contactlearn.monitor.ContactMonitor`: a step back or a gap restarts its
+            history); None: the sum of the ``dt`` so far.
 
         Returns
         -------
@@ -413,10 +415,10 @@ class ConstraintAwareController:
             that cycle: the command springs toward the current target, within the limits.
         """
         dt_used = _usable_dt(dt)
-        self._time += dt_used
-        estimate = self.monitor.update_tcp(
-            T_tcp_in_base, wrench_tcp, self.T_object_in_tcp, t=self._time if dt_used else None
-        )
+        if t is None:
+            self._time += min(dt_used, _MAX_CLOCK_STEP)
+            t = self._time if dt_used else None
+        estimate = self.monitor.update_tcp(T_tcp_in_base, wrench_tcp, self.T_object_in_tcp, t=t)
         admittance = self.admittance
         if admittance.pose is None:
             if not estimate.valid:
@@ -466,13 +468,34 @@ class ConstraintAwareController:
 # --- helpers ---------------------------------------------------------------------------------
 
 
-def _transition(stiffness: Array, mass: Array, damping: Array, dt: float) -> Array:
-    """Per-axis exact transition matrices expm(A dt), entries (4, 6): [[p0, p1], [p2, p3]]."""
-    A = np.zeros((6, 2, 2))
-    A[:, 0, 1] = 1.0
-    A[:, 1, 0] = -stiffness / mass
-    A[:, 1, 1] = -damping / mass
-    return expm(A * dt).reshape(6, 4).T
+def _transition(stiffness: Array, mass: Array, damping: Array, dt: ca.SX) -> list[ca.SX]:
+    """Per-axis exact transition matrices ``expm(A dt)`` as expressions of ``dt``: the entries
+    [p0, p1, p2, p3] of [[p0, p1], [p2, p3]], each (6,).
+
+    For ``A = [[0, 1], [a, b]]`` (``a = -K/M``, ``b = -D/M``), ``s = b / 2`` and ``disc = s^2 +
+    a``: ``expm(A dt) = e^(s dt) ((c - s r) I + r A)`` with ``c = cosh(q dt)``, ``r = sinh(q dt)
+    / q`` for ``q = sqrt(disc)`` (overdamped), ``cos`` and ``sin`` of ``sqrt(-disc)``
+    (underdamped), ``c = 1``, ``r = dt`` (critical). Exact at every dt, in the step's own
+    function: a live stream's dt changes every sample, and ``scipy.linalg.expm`` per sample
+    would cost milliseconds.
+    """
+    entries: list[list[ca.SX]] = [[], [], [], []]
+    for k, m, d in zip(stiffness, mass, damping, strict=True):
+        a, b = -k / m, -d / m
+        s = 0.5 * b
+        disc = s * s + a
+        if disc > 0.0:
+            q = math.sqrt(disc)
+            c, r = ca.cosh(q * dt), ca.sinh(q * dt) / q
+        elif disc < 0.0:
+            w = math.sqrt(-disc)
+            c, r = ca.cos(w * dt), ca.sin(w * dt) / w
+        else:
+            c, r = ca.SX(1.0), dt
+        decay = ca.exp(s * dt)
+        for slot, value in zip(entries, (c - s * r, r, a * r, c - s * r + b * r), strict=True):
+            slot.append(decay * value)
+    return [ca.vertcat(*slot) for slot in entries]
 
 
 def _assign(slot: Array, value: ArrayLike, fallback: ArrayLike) -> None:
@@ -486,15 +509,17 @@ def _assign(slot: Array, value: ArrayLike, fallback: ArrayLike) -> None:
     slot[...] = fallback
 
 
-def _admittance_function(stiffness: Array, velocity_limit: Array) -> ca.Function:
-    """``z (75,) -> [pose (16,), velocity (6,)]``: one exact admittance step (see the class).
+def _admittance_function(
+    stiffness: Array, mass: Array, damping: Array, velocity_limit: Array
+) -> ca.Function:
+    """``z (51,) -> [pose (16,), velocity (6,)]``: one exact admittance step (see the class).
 
-    z = [pose (16, row-major), target (16), F (6), F_d (6), velocity (6), phi (4 x 6), dt].
+    z = [pose (16, row-major), target (16), F (6), F_d (6), velocity (6), dt].
     """
     z = ca.SX.sym("z", _ADMITTANCE_INPUTS)
     T, T_d = ca.reshape(z[0:16], 4, 4).T, ca.reshape(z[16:32], 4, 4).T
-    force, force_d, velocity, dt = z[32:38], z[38:44], z[44:50], z[74]
-    phi = [z[50 + 6 * k : 56 + 6 * k] for k in range(4)]
+    force, force_d, velocity, dt = z[32:38], z[38:44], z[44:50], z[50]
+    phi = _transition(stiffness, mass, damping, dt)
     R, p = T[:3, :3], T[:3, 3]
     R_e = R.T @ T_d[:3, :3]
     rotation = 0.5 * ca.vertcat(R_e[2, 1] - R_e[1, 2], R_e[0, 2] - R_e[2, 0], R_e[1, 0] - R_e[0, 1])
@@ -657,3 +682,17 @@ def _positive_vector(name: str, value: ArrayLike, *, allow_zero: bool = False) -
         msg = f"{name}: expected 6 finite numbers {bound}, got {value!r}"
         raise ValueError(msg)
     return array
+
+
+def check_rigid_transform(value: ArrayLike, name: str) -> Array:
+    """``value`` as a (4, 4) float64 rigid transform (rotation block with det +1, last row
+    [0, 0, 0, 1]); ``ValueError`` naming ``name`` for anything else, complex numbers included
+    (whose imaginary part a float conversion would silently drop)."""
+    if np.iscomplexobj(value):
+        msg = f"{name}: expected real numbers, got complex"
+        raise ValueError(msg)
+    try:
+        return check_pose(value, name=name)
+    except TypeError as error:
+        msg = f"{name}: expected a (4, 4) rigid transform of numbers ({error})"
+        raise ValueError(msg) from None

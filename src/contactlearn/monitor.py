@@ -35,10 +35,13 @@ Decision rule
   force explained by one is explained by both; for two 1-D subspaces it is the angle between the
   force directions — the paper's failure case). ``ambiguous`` is set in contact when it is below
   ``ambiguity_angle``.
-- **Bad samples** (wrong shape, NaN/Inf, stale timestamp, force norm above ``max_force``,
-  torque norm above ``max_torque``, pose not rigid or farther than ``max_distance``) never
-  raise: the estimate is flagged invalid with a reason, the last valid mode is held for
-  ``hold_time`` seconds, then the estimate falls back to free space.
+- **Bad samples** (wrong shape, complex, NaN/Inf, a repeated timestamp, force norm above
+  ``max_force``, torque norm above ``max_torque``, pose not a rigid motion — a reflection
+  included — or farther than ``max_distance``) never raise: the estimate is flagged invalid
+  with a reason, the last valid mode is held for ``hold_time`` seconds, then the estimate falls
+  back to free space.
+- **Clock jumps** (time going back, or forward by more than ``max_gap``): the history is reset
+  and the sample flagged with a reason that says so; the next sample counts from the new time.
 
 Speed: all Jacobians, projections, residuals and subspace angles of a model are one fused
 CasADi ``Function`` built at construction from the types' own ``h`` (nothing re-derived by
@@ -71,6 +74,7 @@ _RANK_TOL = 1e-6  # a normalized row closer than this to the span of the others 
 _THREADS = 2  # residuals_batch: threads and samples per mapped call
 _CHUNK = 2048
 _POWER_STEPS = 5  # repeated squarings for the largest eigenvalue (weights lambda_i ** 32)
+_REAL_KINDS = "fiub"  # numpy dtype kinds that convert to float64 without loss of meaning
 
 
 class Estimate(NamedTuple):
@@ -192,6 +196,11 @@ class ContactMonitor:
         Principal angle [rad] below which two candidates are flagged ambiguous.
     hold_time : float
         After a bad sample, how long [s] the last valid mode is held before free space.
+    max_gap : float
+        Longest step [s] between the times of consecutive samples. A longer step forward, or
+        any step back, is a **clock jump** (a restarted bag or simulation, a glitched stamp,
+        a sensor that came back): the history is reset (free space, the window emptied) and
+        the sample flagged, so one absurd stamp costs one sample, not every later one.
     max_force, max_torque : float
         Force norm [N] and torque norm [N m] above which a sample is rejected as absurd.
     max_distance : float
@@ -214,6 +223,7 @@ class ContactMonitor:
         pose_tolerance: float | None = 0.03,
         ambiguity_angle: float = math.radians(10.0),
         hold_time: float = 0.05,
+        max_gap: float = 0.05,
         max_force: float = 1000.0,
         max_torque: float = 200.0,
         max_distance: float = 100.0,
@@ -237,6 +247,7 @@ class ContactMonitor:
         self.pose_tolerance = None if pose_tolerance is None else positive("pose_tolerance", pose_tolerance)
         self.ambiguity_angle = non_negative("ambiguity_angle", ambiguity_angle)
         self.hold_time = non_negative("hold_time", hold_time)
+        self.max_gap = positive("max_gap", max_gap)
         self.max_force = positive("max_force", max_force)
         self.max_torque = positive("max_torque", max_torque)
         self.max_distance = positive("max_distance", max_distance)
@@ -267,14 +278,18 @@ class ContactMonitor:
 
     def reset(self) -> None:
         """Forget the history: back to free space, empty window, clock at 0."""
+        self._restart()
+        self._clock = -math.inf
+        self._last_t = -math.inf
+        self._tcp_cache: tuple[int, Array, Array] | None = None
+
+    def _restart(self) -> None:
+        """Back to free space with an empty window and no held mode (the clock kept)."""
         self._current = self._free_index
         self._below = self.window
         self._pending = -1
         self._pending_count = 0
-        self._clock = -math.inf
         self._last_valid_clock = -math.inf
-        self._last_t = -math.inf
-        self._tcp_cache: tuple[int, Array, Array] | None = None
 
     # --- online ------------------------------------------------------------------------------
 
@@ -322,6 +337,9 @@ class ContactMonitor:
         t : float, optional
             Sample time [s]; see :meth:`update`.
         """
+        if np.iscomplexobj(T_tcp_in_base) or np.iscomplexobj(wrench_tcp):
+            reason = "TCP pose or wrench: expected real numbers, got complex"
+            return self._invalid(self._advance_clock(t)[0], reason)
         try:
             T_tcp = np.asarray(T_tcp_in_base, dtype=np.float64)
             wrench = np.asarray(wrench_tcp, dtype=np.float64)
@@ -377,10 +395,14 @@ class ContactMonitor:
             t = float(t)
         except (TypeError, ValueError):
             t = math.nan
-        if not math.isfinite(t) or t <= self._last_t:
+        last = self._last_t
+        if not math.isfinite(t) or t == last:
             self._clock = 0.0 if self._clock == -math.inf else self._clock + self.sample_period
-            return self._clock, f"stale or non-finite timestamp t={t!r} (last {self._last_t!r})"
+            return self._clock, f"stale or non-finite timestamp t={t!r} (last {last!r})"
         self._last_t = self._clock = t
+        if last != -math.inf and not 0.0 < t - last <= self.max_gap:
+            self._restart()
+            return t, f"clock jump from t={last!r} to t={t!r} s: history reset"
         return t, ""
 
     def _load(self, pose: ArrayLike, wrench: ArrayLike) -> str:
@@ -389,6 +411,8 @@ class ContactMonitor:
                 pose = np.asarray(pose, dtype=np.float64)
             if type(wrench) is not np.ndarray:
                 wrench = np.asarray(wrench, dtype=np.float64)
+            if pose.dtype.kind not in _REAL_KINDS or wrench.dtype.kind not in _REAL_KINDS:
+                return f"pose or wrench: expected real numbers, got {pose.dtype} and {wrench.dtype}"
             if pose.shape != (4, 4):
                 return f"pose: expected shape (4, 4), got {pose.shape}"
             if wrench.shape != (6,):
@@ -413,7 +437,7 @@ class ContactMonitor:
             distance = out[layout.position_norm]
             return f"pose: {distance:.4g} m from the base, above max_distance {self.max_distance} m"
         if out[layout.rigidity] > self.rigid_tol:
-            return f"pose: not rigid (|R.T R - I| + |last row| = {out[layout.rigidity]:.3g})"
+            return f"pose: not a rigid motion (|R.T R - I| + |last row| + |det R - 1| = {out[layout.rigidity]:.3g})"
         return ""
 
     def _decide(self, now: float) -> Estimate:
@@ -582,7 +606,11 @@ def _fused_function(model: TaskModel, kind: JacobianKind) -> tuple[ca.Function, 
         (a, b) for a in range(len(bases)) for b in range(a + 1, len(bases)) if bases[a] and bases[b]
     )
     pair_sin2 = [_largest_sin2(bases[a], bases[b], dims[a], dims[b]) for a, b in pairs]
-    rigidity = ca.sumsqr(R.T @ R - ca.SX.eye(3)) + ca.sumsqr(T[3, :] - ca.horzcat(0, 0, 0, 1))
+    rigidity = (
+        ca.sumsqr(R.T @ R - ca.SX.eye(3))
+        + ca.sumsqr(T[3, :] - ca.horzcat(0, 0, 0, 1))
+        + (ca.det(R) - 1.0) ** 2  # 4 for a reflection, whose R.T R is I too
+    )
     out = ca.vertcat(
         *residuals,
         *gaps,
