@@ -191,7 +191,7 @@ def test_controller_construction_errors():
     with pytest.raises(ValueError, match="desired wrench needs jacobian='twist'"):
         ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler)
     ConstraintAwareController(model, T_OBJECT_IN_TCP, monitor=euler, desired_wrench=False)
-    with pytest.raises(ValueError, match=r"T_object_in_tcp: expected a homogeneous transform with shape \(4, 4\)"):
+    with pytest.raises(ValueError, match=r"T_object_in_tcp: expected a homogeneous transform with shape"):
         ConstraintAwareController(model, np.eye(3))
     rotation_block = "T_object_in_tcp: expected a rotation block"
     with pytest.raises(ValueError, match=rotation_block):

@@ -509,9 +509,7 @@ def _assign(slot: Array, value: ArrayLike, fallback: ArrayLike) -> None:
     slot[...] = fallback
 
 
-def _admittance_function(
-    stiffness: Array, mass: Array, damping: Array, velocity_limit: Array
-) -> ca.Function:
+def _admittance_function(stiffness: Array, mass: Array, damping: Array, velocity_limit: Array) -> ca.Function:
     """``z (51,) -> [pose (16,), velocity (6,)]``: one exact admittance step (see the class).
 
     z = [pose (16, row-major), target (16), F (6), F_d (6), velocity (6), dt].

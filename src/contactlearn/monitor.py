@@ -437,7 +437,8 @@ class ContactMonitor:
             distance = out[layout.position_norm]
             return f"pose: {distance:.4g} m from the base, above max_distance {self.max_distance} m"
         if out[layout.rigidity] > self.rigid_tol:
-            return f"pose: not a rigid motion (|R.T R - I| + |last row| + |det R - 1| = {out[layout.rigidity]:.3g})"
+            error = out[layout.rigidity]
+            return f"pose: not a rigid motion (|R.T R - I| + |last row| + |det R - 1| = {error:.3g})"
         return ""
 
     def _decide(self, now: float) -> Estimate:

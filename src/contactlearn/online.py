@@ -259,9 +259,8 @@ class OnlineLoop:
             self._fallback = False
             event = f"recovered at t={estimate.t:.3f} s (after: {self._fallback_reason})"
         residuals = np.fromiter(estimate.residuals.values(), float, len(estimate.residuals))
-        return OnlineOutput(
-            estimate.t, estimate.mode, estimate.mode_index, residuals, pose_target, wrench_target, True, "", event
-        )
+        mode, index = estimate.mode, estimate.mode_index
+        return OnlineOutput(estimate.t, mode, index, residuals, pose_target, wrench_target, True, "", event)
 
     def check_stale(self, now: float) -> OnlineOutput | None:
         """The fallback output if no sample came for ``stale_timeout`` before ``now`` [s] and the
