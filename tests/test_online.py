@@ -87,8 +87,9 @@ def test_a_stale_pose_falls_back_once_holds_position_then_recovers():
     assert all(np.array_equal(o.pose_target, held) and not o.wrench_target.any() for o in outs)
     back = loop.step(STREAM.t[CONTACT + 5], TCP_POSES[CONTACT + 5], WRENCH_TCP[CONTACT + 5])
     assert back.valid and back.mode == "radius_1" and back.event.startswith("recovered")
-    step = np.linalg.norm(back.pose_target[:3, 3] - TCP_POSES[CONTACT + 5][:3, 3])
-    assert step <= 0.25 * 0.002 + 1e-12  # restarts from the measured pose, velocity-limited
+    command = loop.controller.admittance.pose  # restarted from the measured pose
+    step = np.linalg.norm(command[:3, 3] - TCP_POSES[CONTACT + 5][:3, 3])
+    assert step <= np.linalg.norm(loop.controller.admittance.velocity_limit[:3]) * 0.002 + 1e-12
 
 
 def test_a_lost_stream_falls_back_within_the_timeout_and_a_restarted_one_recovers():

@@ -469,7 +469,8 @@ def replay_recording(
     force_threshold: float | None = None,
     window: int | None = None,
 ) -> Replay:
-    """Run :class:`~contactlearn.monitor.ContactMonitor` over a recording, sample by sample.
+    """Run the online loop's monitor (:class:`~contactlearn.online.OnlineLoop`, as the ROS node
+    runs it) over a recording, sample by sample, with its stamps.
 
     Parameters
     ----------
@@ -485,30 +486,29 @@ def replay_recording(
     Returns
     -------
     Replay
+        A refused sample (NaN, a clock jump, ...) reads as free space, as the node falls back.
     """
-    from .monitor import ContactMonitor
+    from .online import OnlineLoop, OnlineSettings
 
-    T_tcp = recording.T_tcp_in_base
-    poses = T_tcp @ T_object_in_tcp
-    wrenches = wrench_tcp_to_object(recording.wrench_tcp, T_tcp, T_object_in_tcp)
-    monitor = ContactMonitor(model, force_threshold=force_threshold, window=window)
-    samples = zip(poses, wrenches, recording.t.tolist(), strict=True)
-    estimates = [monitor.update(pose, wrench, t=t) for pose, wrench, t in samples]
-    names = tuple(name for name in model.mode_names if name in estimates[0].residuals)
+    settings = OnlineSettings.for_model(model).replace(force_threshold=force_threshold, window=window)
+    loop = OnlineLoop(model, T_object_in_tcp, settings, control=False)
+    samples = zip(recording.t.tolist(), recording.T_tcp_in_base, recording.wrench_tcp, strict=True)
+    outputs = [loop.step(t, T_tcp, wrench) for t, T_tcp, wrench in samples]
+    estimates = [out.estimate for out in outputs]
     types = {mode.name: mode.constraint_type for mode in model.modes}
     return Replay(
         t=recording.t,
-        mode_names=names,
-        mode_types=tuple(types[name] for name in names),
-        mode=np.array([est.mode for est in estimates], dtype=str),
-        residuals=np.array([[est.residuals[name] for name in names] for est in estimates]),
-        valid=np.array([est.valid for est in estimates], dtype=bool),
-        ambiguous=np.array([est.ambiguous for est in estimates], dtype=bool),
-        angle_deg=np.degrees([est.angle for est in estimates]),
-        wrench_object=wrenches,
-        force_threshold=float(
-            model.monitor["force_threshold"] if force_threshold is None else force_threshold
+        mode_names=tuple(model.mode_names),
+        mode_types=tuple(types[name] for name in model.mode_names),
+        mode=np.array([out.mode for out in outputs], dtype=str),
+        residuals=np.array([out.residuals for out in outputs]),
+        valid=np.array([out.valid for out in outputs], dtype=bool),
+        ambiguous=np.array(
+            [est.ambiguous and out.valid for out, est in zip(outputs, estimates, strict=True)], dtype=bool
         ),
+        angle_deg=np.degrees([est.angle for est in estimates]),
+        wrench_object=wrench_tcp_to_object(recording.wrench_tcp, recording.T_tcp_in_base, T_object_in_tcp),
+        force_threshold=settings.force_threshold,
         source=recording.path,
     )
 

@@ -285,12 +285,18 @@ class ControlOutput(NamedTuple):
         The monitor's mode.
     estimate : Estimate
         The monitor's full answer.
+    trajectory_target : (4, 4) ndarray or None
+        The admittance's target x_d, TCP in base [m]: the demonstration's pose the follower
+        chose. It and ``wrench_target`` are what an external compliance controller takes
+        (it then closes the admittance itself); ``pose_target`` is for a robot that follows
+        poses only.
     """
 
     pose_target: Array | None
     wrench_target: Array
     mode: str
     estimate: Estimate
+    trajectory_target: Array | None = None
 
 
 class ConstraintAwareController:
@@ -435,7 +441,7 @@ class ConstraintAwareController:
             wrench_d = wrench = self._zero_wrench
         target = self._tcp_target(estimate.mode_index, T_object, dt_used, along)
         pose = admittance.step(target, wrench, dt, wrench_d)
-        return ControlOutput(pose, wrench_d, estimate.mode, estimate)
+        return ControlOutput(pose, wrench_d, estimate.mode, estimate, target.copy())
 
     def _tcp_target(self, mode: int, T_object: Array, dt: float, along: Array | None) -> Array:
         """TCP target (4, 4) in base: the follower's object target (for a position-only model

@@ -135,15 +135,19 @@ class OnlineOutput(NamedTuple):
         Its index in ``model.modes`` (-1 for a free space the model does not list).
     residuals : (M,) [N] per mode in model order; NaN when the monitor gave none.
     pose_target : (4, 4) or None
-        Target TCP pose in base [m]; the held pose on a fallback; None before any good pose.
+        Target TCP pose x_d in base [m], for a compliance controller's target frame; the held
+        pose on a fallback; None before any good pose (and without control).
     wrench_target : (6,) [N, N m]
-        Target external wrench at the TCP, TCP axes; zeros on a fallback.
+        Desired external wrench F_d at the TCP, TCP axes (what the environment is to exert on
+        the tool); zeros on a fallback.
     valid : bool
         False on a fallback.
     reason : str
         Why the sample was refused (empty when valid).
     event : str
         Non-empty once per change: entering a fallback (with its reason), or recovering.
+    estimate : Estimate or None
+        The monitor's own answer for the sample (None for a lost stream).
     """
 
     t: float
@@ -155,6 +159,7 @@ class OnlineOutput(NamedTuple):
     valid: bool
     reason: str
     event: str
+    estimate: Estimate | None = None
 
 
 class OnlineLoop:
@@ -260,7 +265,9 @@ class OnlineLoop:
             event = f"recovered at t={estimate.t:.3f} s (after: {self._fallback_reason})"
         residuals = np.fromiter(estimate.residuals.values(), float, len(estimate.residuals))
         mode, index = estimate.mode, estimate.mode_index
-        return OnlineOutput(estimate.t, mode, index, residuals, pose_target, wrench_target, True, "", event)
+        return OnlineOutput(
+            estimate.t, mode, index, residuals, pose_target, wrench_target, True, "", event, estimate
+        )
 
     def check_stale(self, now: float) -> OnlineOutput | None:
         """The fallback output if no sample came for ``stale_timeout`` before ``now`` [s] and the
@@ -295,7 +302,7 @@ class OnlineLoop:
             estimate = self.monitor.update_tcp(pose, wrench, self.T_object_in_tcp, t=t)
             return estimate, None, self._zero_wrench
         out = self.controller.step(pose, wrench, dt, t=t)
-        return out.estimate, out.pose_target, out.wrench_target
+        return out.estimate, out.trajectory_target, out.wrench_target
 
     def _fall_back(self, t: float, reason: str, estimate: Estimate | None) -> OnlineOutput:
         event = ""
@@ -314,6 +321,7 @@ class OnlineLoop:
             False,
             reason,
             event,
+            estimate,
         )
 
 

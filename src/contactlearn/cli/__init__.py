@@ -12,13 +12,13 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import ContactLearnError
-from . import bench, demo, learn, lift, replay
+from . import bench, demo, learn, lift, replay, ros
 
 #: Kept out of the module docstring, which ``python -OO`` strips.
 DESCRIPTION = "Teach a robot contact-rich tasks from vision-only demonstrations."
 
 #: The subcommands, in the order ``--help`` lists them.
-COMMANDS = (lift.add, learn.add_fit, learn.add_segment, replay.add, demo.add, bench.add)
+COMMANDS = (lift.add, learn.add_fit, learn.add_segment, replay.add, ros.add, demo.add, bench.add)
 
 
 def build_parser() -> argparse.ArgumentParser:

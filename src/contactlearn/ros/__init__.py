@@ -1,0 +1,56 @@
+"""ROS 1 adapters over the transport-free online loop (:mod:`contactlearn.online`).
+
+- :mod:`.node`: ``contactlearn ros``, the monitor and the controller as a ROS node;
+- :mod:`.robot`: ``contactlearn sim --ros``, the MuJoCo robot as a ROS robot.
+
+rospy is imported here only, and lazily. It comes with Debian's ROS 1 packages (``apt-get
+install ros-core python3-rospy python3-tf2-ros python3-geometry-msgs python3-std-msgs``), which
+install into the system Python's ``/usr/lib/python3/dist-packages``; from a virtual environment
+that folder is appended to ``sys.path`` (after the environment's own packages, so its numpy is
+kept) when ``import rospy`` alone fails. ``CONTACTLEARN_ROS_PYTHONPATH`` names another folder.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from types import ModuleType
+
+from ..errors import ContactLearnError
+
+DEBIAN_ROS_PYTHONPATH = "/usr/lib/python3/dist-packages"
+INSTALL_HINT = (
+    "apt-get install ros-core python3-rospy python3-rosbag python3-tf2-ros "
+    "python3-geometry-msgs python3-std-msgs"
+)
+
+
+def import_rospy() -> ModuleType:
+    """``rospy``, finding Debian's ROS 1 from a virtual environment; a one-line
+    :class:`~contactlearn.errors.ContactLearnError` naming the packages when absent."""
+    try:
+        return importlib.import_module("rospy")
+    except ImportError:
+        pass
+    folder = os.environ.get("CONTACTLEARN_ROS_PYTHONPATH", DEBIAN_ROS_PYTHONPATH)
+    if folder not in sys.path:
+        sys.path.append(folder)
+    try:
+        return importlib.import_module("rospy")
+    except ImportError as error:
+        msg = f"ROS 1 (rospy) not found ({error}); install it with: {INSTALL_HINT}"
+        raise ContactLearnError(msg) from None
+
+
+def ros_available() -> bool:
+    """Whether rospy, tf2_ros and the message packages import, and ``roscore`` is on PATH."""
+    import shutil
+
+    try:
+        import_rospy()
+        for name in ("tf2_ros", "geometry_msgs.msg", "std_msgs.msg", "rosgraph_msgs.msg"):
+            importlib.import_module(name)
+    except (ContactLearnError, ImportError):
+        return False
+    return shutil.which("roscore") is not None

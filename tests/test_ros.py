@@ -1,0 +1,181 @@
+"""``contactlearn ros`` against a real ROS master: the real bag played with ``rosbag play
+--clock`` gives the modes ``replay`` gives; a lost wrench stream falls back within the stale
+timeout and a restarted one recovers; settings come from flags, ROS parameters, the task or the
+model. Skipped, saying why, where Debian's ROS 1 is not installed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from contactlearn.cli import build_parser, main
+from contactlearn.ros import INSTALL_HINT, ros_available
+
+pytestmark = pytest.mark.skipif(not ros_available(), reason=f"ROS 1 not installed ({INSTALL_HINT})")
+
+BAG = "bags/cable_threading_online.bag"
+
+
+@pytest.fixture(scope="module")
+def ros(tmp_path_factory):
+    """A private roscore on a free port, and this process as a ROS node (to watch the node)."""
+    from contactlearn.ros import import_rospy
+    from contactlearn.ros.master import start_master
+
+    folder = tmp_path_factory.mktemp("ros")
+    saved = dict(os.environ)
+    master = start_master(folder / "log")
+    os.environ.update(master.env)
+    rospy = import_rospy()
+    rospy.init_node("contactlearn_test", anonymous=True, disable_signals=True)
+    yield master, folder
+    rospy.signal_shutdown("tests done")
+    master.stop()
+    os.environ.clear()
+    os.environ.update(saved)
+
+
+def wait_until(condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def connected(recorder_subscribers) -> bool:
+    return all(s.get_num_connections() > 0 for s in recorder_subscribers)
+
+
+def test_the_bag_played_with_its_clock_through_the_node_gives_the_replays_modes(ros, data_dir: Path):
+    import rosgraph
+
+    from contactlearn.bags import load_object_to_tcp, read_wrench_recording, replay_recording
+    from contactlearn.demonstration import load_demo
+    from contactlearn.pipeline import learn_task
+    from contactlearn.ros.bench import Recorder, start_node, stop_node
+
+    master, folder = ros
+    model = learn_task([load_demo(data_dir / "demos" / "plug_threading_1.csv")]).model
+    model_path = folder / "plug_threading_1.json"
+    model.save(model_path)
+    spec = f"{data_dir / 'object_to_tcp.json'}:cable"
+    recording = read_wrench_recording(data_dir / BAG)
+    expected = replay_recording(recording, model, load_object_to_tcp(spec)).mode
+    recorder = Recorder()
+    subscribers = recorder.subscribe()
+    node = start_node(model_path, spec, master.env, folder / "bag_node.out", "--use-sim-time")
+    try:
+        wait_until(lambda: connected(subscribers), 60, "the node's outputs")
+        play = ["rosbag", "play", "--clock", "-q", "-d", "1", str(data_dir / BAG)]
+        subprocess.run(play, env=master.env, check=True, timeout=60, stdout=subprocess.DEVNULL)
+        wait_until(lambda: len(recorder.modes) >= len(expected), 20, "an answer to every wrench")
+    finally:
+        stop_node(node)
+        rosgraph.Master("/contactlearn_test").deleteParam("/use_sim_time")
+    assert len(recorder.modes) == len(expected) == 1774
+    assert np.allclose(recorder.wrench_stamps, recording.t + recording.t0_ns * 1e-9, atol=1e-6)
+    agreement = np.mean(np.asarray(recorder.modes) == expected)
+    assert agreement >= 0.99, f"{agreement:.4f} of the modes as replay"
+    assert set(expected) == {"free_space", "radius_2"}  # both outcomes occur: the check can fail
+
+
+def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(ros):
+    from contactlearn.bags import load_object_to_tcp
+    from contactlearn.model import TaskModel
+    from contactlearn.online import OnlineLoop
+    from contactlearn.ros.bench import Recorder, StreamPublisher, start_node, stop_node, write_synthetic_task
+    from contactlearn.synthetic import cable_stream
+
+    master, folder = ros
+    model, spec, T_tcp, wrench_tcp = write_synthetic_task(folder / "stale")
+    truth = cable_stream().modes
+    recorder = Recorder()
+    subscribers = recorder.subscribe()
+    publisher = StreamPublisher()
+    log = folder / "stale_node.out"
+    node = start_node(model, spec, master.env, log, "--pose-topic", "/tcp_pose", "--stale-timeout", "0.05")
+    try:
+        publisher.wait_for_node(60)
+        wait_until(lambda: connected(subscribers), 60, "the node's outputs")
+        publisher.stream(T_tcp[300:1300], wrench_tcp[300:1300], 500.0)  # taut around pivot 0
+        last = publisher.stamps[-1]
+        time.sleep(0.5)  # the publisher is gone
+        publisher.stream(T_tcp[1300:1800], wrench_tcp[1300:1800], 500.0)  # taut around pivot 1
+        wait_until(lambda: len(recorder.modes) >= 1501, 20, "every answer")
+    finally:
+        stop_node(node)
+    stamps = np.asarray(recorder.wrench_stamps)
+    targets = np.asarray(recorder.wrench_targets)
+    during_pause = np.flatnonzero((stamps > last) & (stamps < publisher.stamps[1000]))
+    assert len(during_pause) == 1  # fell back once, said once
+    fallback = during_pause[0]
+    delay = stamps[fallback] - last
+    assert 0.05 < delay <= 0.05 + 0.1, f"fell back {1e3 * delay:.0f} ms after the last wrench"
+    assert recorder.modes[fallback] == "free_space" and not targets[fallback].any()
+    assert recorder.modes[fallback - 1] == "radius_1"
+    after = recorder.modes[fallback + 1 :]
+    assert after[0] == "free_space"  # the first sample after the gap: a clock jump, refused
+    # the answers are the online loop's on the same stamps (the pose topic may lag by a sample)
+    loop = OnlineLoop(TaskModel.load(model), load_object_to_tcp(spec))
+    samples = zip(publisher.stamps, T_tcp[300:1800], wrench_tcp[300:1800], strict=True)
+    expected = [loop.step(t, T, w).mode for t, T, w in samples]
+    published = set(publisher.stamps)
+    answers = [mode for mode, stamp in zip(recorder.modes, stamps, strict=True) if stamp in published]
+    agreement = np.mean(np.asarray(answers) == expected)
+    assert agreement >= 0.99, f"{agreement:.4f} of the answers as the loop's"
+    assert expected[-1] == answers[-1] == "radius_2" and truth[1799] == 2
+    text = log.read_text()
+    assert text.count("falling back to free space") == 1 and "no wrench sample for" in text
+    assert "recovered" in text
+
+
+class FakeRospy:
+    """has_param / get_param / set_param over a dict, as rospy's private parameters."""
+
+    def __init__(self, params):
+        self.params = dict(params)
+
+    def has_param(self, name):
+        return name in self.params
+
+    def get_param(self, name, default=None):
+        return self.params.get(name, default)
+
+    def set_param(self, name, value):
+        self.params[name] = value
+
+
+def test_settings_come_from_the_flag_else_the_parameter_else_the_task_else_the_model():
+    from contactlearn.cli.ros import _settings
+    from contactlearn.synthetic import rake_model
+
+    model = rake_model()  # stores 6 N / 8: its kind's paper alpha, the stored rule
+    args = build_parser().parse_args(["ros", "-m", "m.json", "--object-to-tcp", "t.json", "--window", "12"])
+    fake = FakeRospy({"~window": 30, "~alpha": 7.5})
+    settings = _settings(fake, model, args)
+    assert (settings.window, settings.alpha, settings.force_threshold) == (12, 7.5, 6.0)
+    assert settings.alpha_next == 6.0 and fake.params["~window"] == 12  # written back
+    args = build_parser().parse_args(["ros", "-m", "m.json", "--object-to-tcp", "t.json", "--task", "rake"])
+    settings = _settings(FakeRospy({}), model, args)
+    assert (settings.force_threshold, settings.window, settings.alpha) == (1.4, 6, 4.0)
+    from contactlearn.errors import ContactLearnError
+
+    with pytest.raises(ContactLearnError, match=r"ROS parameter ~window: expected an integer >= 1"):
+        _settings(FakeRospy({"~window": 0}), model, args)
+
+
+def test_without_a_master_the_node_says_so(tmp_path, capsys, monkeypatch):
+    from contactlearn.ros.bench import write_synthetic_task
+    from contactlearn.ros.master import free_port
+
+    model, spec, _, _ = write_synthetic_task(tmp_path)
+    monkeypatch.setenv("ROS_MASTER_URI", f"http://127.0.0.1:{free_port()}/")
+    assert main(["ros", "-m", str(model), "--object-to-tcp", spec]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: no ROS master at http://127.0.0.1:") and err.count("\n") == 1
