@@ -236,7 +236,7 @@ class OnlineLoop:
     def step(
         self,
         t: float,
-        T_tcp_in_base: ArrayLike,
+        T_tcp_in_base: ArrayLike | None,
         wrench_tcp: ArrayLike,
         *,
         pose_t: float | None = None,
@@ -247,12 +247,12 @@ class OnlineLoop:
         ----------
         t : float
             The wrench's stamp [s].
-        T_tcp_in_base : (4, 4) measured TCP pose in base [m]
+        T_tcp_in_base : (4, 4) measured TCP pose in base [m], or None when there is none yet
         wrench_tcp : (6,) [N, N m] measured external wrench at the TCP, TCP axes
         pose_t : float, optional
             The TCP pose's own stamp [s]; older than ``t - stale_timeout``: stale.
         """
-        reason = self._pose_staleness(t, pose_t)
+        reason = "no TCP pose yet" if T_tcp_in_base is None else self._pose_staleness(t, pose_t)
         pose = self._nan_pose if reason else T_tcp_in_base
         estimate, pose_target, wrench_target = self._evaluate(t, pose, wrench_tcp)
         reason = reason or estimate.reason
@@ -269,13 +269,18 @@ class OnlineLoop:
             estimate.t, mode, index, residuals, pose_target, wrench_target, True, "", event, estimate
         )
 
-    def check_stale(self, now: float) -> OnlineOutput | None:
+    def check_stale(self, now: float, *, last_seen: float | None = None) -> OnlineOutput | None:
         """The fallback output if no sample came for ``stale_timeout`` before ``now`` [s] and the
-        loop is not in a fallback yet; else None (call it from a timer)."""
-        if self._fallback or self._last_t == -math.inf or now - self._last_t <= self.settings.stale_timeout:
+        loop is not in a fallback yet; else None (call it from a timer).
+
+        ``last_seen`` [s]: when the last sample arrived, on the clock of ``now`` (a transport
+        whose queue lags must not count as lost); None: the last sample's stamp.
+        """
+        last = self._last_t if last_seen is None else last_seen
+        if self._fallback or last == -math.inf or not now - last > self.settings.stale_timeout:
             return None
-        age = now - self._last_t
-        return self._fall_back(now, f"no wrench sample for {1e3 * age:.0f} ms (stale timeout)", None)
+        silence = f"no wrench sample for {1e3 * (now - last):.0f} ms (stale timeout)"
+        return self._fall_back(now, silence, None)
 
     # --- internals ---------------------------------------------------------------------------
 

@@ -94,17 +94,20 @@ def _run_ros(args: argparse.Namespace) -> None:
     node = ContactNode(loop, topics, record_latency=1_000_000 if args.latency_log else 0)
     rospy.loginfo(f"contactlearn: running on {args.model}, settings {settings.to_dict()}")
     rospy.spin()
+    answered = f"answered {node.n_answered} wrench messages"
+    if not args.latency_log:
+        result(answered)
+        return
+    import json
+
+    from ..fileio import write_text_atomic
+
     summary = latency_summary(node.latencies)
-    if args.latency_log:
-        import json
-
-        from ..fileio import write_text_atomic
-
-        document = {**summary, "answered": node.n_answered, "latency_s": node.latencies.tolist()}
-        write_text_atomic(args.latency_log, json.dumps(document))
+    document = {**summary, "answered": node.n_answered, "latency_s": node.latencies.tolist()}
+    write_text_atomic(args.latency_log, json.dumps(document))
     result(
-        f"answered {node.n_answered} wrench messages; receive to publish median "
-        f"{summary['median_ms']:.3f} ms, p99 {summary['p99_ms']:.3f} ms"
+        f"{answered}; receive to publish median {summary['median_ms']:.3f} ms, "
+        f"p99 {summary['p99_ms']:.3f} ms ({args.latency_log})"
     )
 
 

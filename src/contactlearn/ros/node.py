@@ -80,6 +80,7 @@ class ContactNode:
         self._warned: set[str] = set()
         self._sensor_adjoint: Array | None = None
         self._pose: tuple[Array, float] | None = None
+        self._last_arrival = -math.inf  # ROS time [s] the last wrench message came in
         if topics.pose is None or topics.sensor_frame is not None:
             import tf2_ros
 
@@ -95,6 +96,7 @@ class ContactNode:
 
     def _on_wrench(self, msg: Any) -> None:
         received = time.perf_counter()
+        self._last_arrival = self.rospy.get_rostime().to_sec()
         try:
             with self._lock:
                 stamp = msg.header.stamp
@@ -121,7 +123,7 @@ class ContactNode:
             try:
                 with self._lock:
                     now = rospy.get_rostime()
-                    out = self.loop.check_stale(now.to_sec())
+                    out = self.loop.check_stale(now.to_sec(), last_seen=self._last_arrival)
                     if out is not None:
                         self._publish(out, now)
                         self._log_event(out)
