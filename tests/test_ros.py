@@ -187,3 +187,27 @@ def test_without_a_master_the_node_says_so(tmp_path, capsys, monkeypatch):
     assert main(["ros", "-m", str(model), "--object-to-tcp", spec]) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: no ROS master at http://127.0.0.1:") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(("task", "max_time"), [("cable", 6.0), ("rake", 6.0)])
+def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_path, task, max_time):
+    """A short episode (no perturbations) of ``contactlearn sim --ros`` (the robot in its own
+    process, the node in another, through the master) against the same episode in process."""
+    import json
+    import sys
+
+    from contactlearn.sim.demo_run import run_demo
+
+    master, _ = ros
+    out = tmp_path / "ros"
+    command = [sys.executable, "-m", "contactlearn", "sim", "--ros", "--task", task, "--quick"]
+    command += ["--max-time", str(max_time), "-o", str(out)]
+    done = subprocess.run(command, env=master.env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    through_ros = json.loads((out / "metrics.json").read_text())
+    in_process = run_demo(task, quick=True, max_time=max_time).metrics["constraint_aware"]
+    assert through_ros["transport"] == "ros"
+    assert abs(through_ros["episode_s"] - in_process["episode_s"]) < 0.01
+    assert abs(through_ros["detection_accuracy"] - in_process["detection_accuracy"]) <= 0.02
+    assert through_ros["detection_accuracy"] > 0.9  # and it detects: the comparison has teeth
+    assert abs(through_ros["end_error_cm"] - in_process["end_error_cm"]) <= 1.0

@@ -34,16 +34,14 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--wrench-topic",
         default="/wrench",
         metavar="T",
-        help="geometry_msgs/WrenchStamped in (default /wrench)",
+        help="geometry_msgs/WrenchStamped in",
     )
-    p.add_argument(
-        "--base-frame", default="base", metavar="F", help="tf frame of the robot base (default base)"
-    )
+    p.add_argument("--base-frame", default="base", metavar="F", help="tf frame of the robot base")
     p.add_argument(
         "--tcp-frame",
         default="tool0_controller",
         metavar="F",
-        help="tf frame of the TCP (default tool0_controller)",
+        help="tf frame of the TCP",
     )
     p.add_argument(
         "--pose-topic", metavar="T", help="geometry_msgs/PoseStamped TCP pose instead of tf (default: tf)"
@@ -67,7 +65,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="set /use_sim_time (for rosbag play --clock; default: wall time)",
     )
-    p.add_argument("--name", default="contactlearn", help="the node's name (default contactlearn)")
+    p.add_argument("--name", default="contactlearn", help="the node's name")
     p.add_argument(
         "--latency-log",
         metavar="FILE.json",

@@ -29,6 +29,10 @@ INSTALL_HINT = (
 def import_rospy() -> ModuleType:
     """``rospy``, finding Debian's ROS 1 from a virtual environment; a one-line
     :class:`~contactlearn.errors.ContactLearnError` naming the packages when absent."""
+    import warnings
+
+    # Debian's rospy calls threading's notifyAll (deprecated since Python 3.10): not ours to say
+    warnings.filterwarnings("ignore", category=DeprecationWarning, module="rospy|rosgraph|tf2_ros|genpy")
     try:
         return importlib.import_module("rospy")
     except ImportError:

@@ -9,7 +9,7 @@ this module only strings them together.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -74,6 +74,9 @@ def run_demo(
     quick: bool = False,
     observe: Observer | None = None,
     on_step: Callable[[int], None] | None = None,
+    controller: Callable[..., Any] = make_controller,
+    variants: Sequence[str] | None = None,
+    max_time: float = MAX_EPISODE_TIME,
 ) -> DemoRun:
     """Demonstrate ``task`` in a scene drawn by ``seed``, fit it, run it closed loop, measure.
 
@@ -87,6 +90,12 @@ def run_demo(
         3-D keypoint noise)
     on_step : progress callback, called with numbers of control steps; the total is
         :func:`progress_total`
+    controller : builds the controller of a variant, ``(model, T_model_in_tcp, settings, *,
+        desired_force)`` (default :func:`~.tasks.make_controller`, in process; the ROS robot of
+        ``contactlearn sim --ros`` gives one that goes through a node)
+    variants : the controllers run (keys of :data:`~.tasks.VARIANTS`); None: both, or the
+        constraint-aware one only when ``quick``
+    max_time : [s] of simulated time per episode at most
 
     Returns
     -------
@@ -118,20 +127,20 @@ def run_demo(
     )
     path = fit.demos[0].poses.poses[:, :3, 3]
     end_target = model.modes[-1].trajectory_poses[-1, :3, 3]
-    variants = ["constraint_aware"] if quick else list(VARIANTS)
+    if variants is None:
+        variants = ["constraint_aware"] if quick else list(VARIANTS)
     logs, metrics = {}, {}
-    budget = int(round(MAX_EPISODE_TIME / env.model.opt.timestep))
+    budget = int(round(max_time / env.model.opt.timestep))
     for name in variants:
-        controller = make_controller(model, T_model_in_tcp, settings, desired_force=VARIANTS[name])
         log = run_episode(
             env,
-            controller,
+            controller(model, T_model_in_tcp, settings, desired_force=VARIANTS[name]),
             T_model_in_tcp,
             path=path,
             end_target=end_target,
             n_modes=len(truth),
             plans=() if quick else settings.perturbations,
-            max_time=MAX_EPISODE_TIME,
+            max_time=max_time,
             on_step=on_step,
         )
         if on_step is not None:

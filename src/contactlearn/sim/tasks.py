@@ -28,6 +28,19 @@ class TaskSettings:
     perturbations: tuple[PerturbationPlan, ...]
     hysteresis: float = 0.1
 
+    def online(self, *, desired_wrench: bool = True) -> Any:
+        """These settings as the online loop's (:class:`~contactlearn.online.OnlineSettings`)."""
+        from ..online import OnlineSettings
+
+        return OnlineSettings(
+            force_threshold=self.force_threshold,
+            window=self.window,
+            alpha=self.alpha,
+            alpha_next=self.alpha_next,
+            hysteresis=self.hysteresis,
+            desired_wrench=desired_wrench,
+        )
+
 
 #: Where these differ from the paper's (cable: 6 N, 8 samples, alpha 12 N, alpha_next 6 N;
 #: rake: 1.4 N, 6 samples, 4 N, 6 N), the simulation needs it:
@@ -66,6 +79,7 @@ def make_controller(
     """
     from ..control import ConstraintAwareController
     from ..monitor import ContactMonitor
+    from ..online import demonstrated_frame_interval
 
     return ConstraintAwareController(
         model,
@@ -76,15 +90,3 @@ def make_controller(
         advance_timeout=demonstrated_frame_interval(model),
         monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
     )
-
-
-def demonstrated_frame_interval(model: TaskModel) -> float:
-    """[s] the median time between demonstrated poses.
-
-    The follower advances to the next demonstrated pose at the latest after this long, so the
-    robot replays a demonstration no slower than it was shown even where the desired force
-    holds it off the path by more than the 1 cm advance distance (F_d / K: 2.4 cm at 6 N and
-    250 N/m).
-    """
-    steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
-    return float(np.median(steps[steps > 0]))
