@@ -113,6 +113,7 @@ def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(r
         stop_node(node)
     stamps = np.asarray(recorder.wrench_stamps)
     targets = np.asarray(recorder.wrench_targets)
+    assert len(recorder.modes) == len(stamps)  # nothing lost on one topic only
     during_pause = np.flatnonzero((stamps > last) & (stamps < publisher.stamps[1000]))
     assert len(during_pause) == 1  # fell back once, said once
     fallback = during_pause[0]

@@ -67,7 +67,7 @@ class ContactNode:
         self._pose_msg.header.frame_id = topics.base_frame
         self._wrench_msg.header.frame_id = topics.tcp_frame
         self._publishers = [
-            rospy.Publisher(OUTPUT_TOPICS[name], cls, queue_size=100, tcp_nodelay=True)
+            rospy.Publisher(OUTPUT_TOPICS[name], cls, queue_size=1000, tcp_nodelay=True)
             for name, cls in (
                 ("mode", String),
                 ("residuals", Float64MultiArray),
