@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from ..fileio import check_output_folder
+from ..hygiene import MAX_SPEED
 from ._common import (
     add_max_deviation,
     constraint_types,
@@ -50,6 +51,7 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
         help="draw the segmentation of each demo and each mode's fitted geometry into this folder",
     )
     add_max_deviation(p)
+    add_max_speed(p)
     p.add_argument(
         "--force-threshold",
         type=positive_number,
@@ -73,7 +75,7 @@ def _run_fit(args: argparse.Namespace) -> None:
 
     output = output_file(args.output)
     plot_folder = None if args.plot is None else check_output_folder(args.plot, flag="--plot")
-    demos = [load_demo(path) for path in args.demos]
+    demos = [load_demo(path, max_speed=args.max_speed) for path in args.demos]
     fitted = learn_task(
         demos,
         modes=args.modes,
@@ -85,12 +87,7 @@ def _run_fit(args: argparse.Namespace) -> None:
         window=args.window,
     )
     for demo_result in fitted.demos:
-        dropped = demo_result.poses.n_dropped
-        if dropped:
-            say(
-                f"{demo_result.demo.source}: dropped {dropped} of {demo_result.demo.n_frames} frames "
-                "whose keypoints don't fit a rigid pose"
-            )
+        _report_drops(demo_result)
     for mode, fit, scores in zip(fitted.model.modes, fitted.fits, fitted.scores, strict=True):
         result(_describe_fit(mode.name, fit))
         for warning in _close_call_warnings(mode.name, fit.type, scores):
@@ -102,6 +99,27 @@ def _run_fit(args: argparse.Namespace) -> None:
 
         plot_task_fit(plot_folder, fitted)
     fitted.model.save(output)
+
+
+def add_max_speed(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--max-speed",
+        type=positive_number,
+        default=MAX_SPEED,
+        metavar="M/S",
+        help="drop frames a keypoint could only reach faster than this, as tracking glitches "
+        f"[m/s] (default {MAX_SPEED:g})",
+    )
+
+
+def _report_drops(demo_result) -> None:
+    """Say what hygiene and the rigidity gate dropped from one demonstration."""
+    demo, source = demo_result.demo, demo_result.demo.source
+    if demo.hygiene is not None and demo.hygiene.summary():
+        say(f"{source}: {demo.hygiene.summary()} (of {len(demo.hygiene.t_input)} rows)")
+    if demo_result.poses.n_dropped:
+        say(f"{source}: dropped {demo_result.poses.n_dropped} of {demo.n_frames} frames whose keypoints "
+            "don't fit a rigid pose")  # fmt: skip
 
 
 def _close_call_warnings(name: str, chosen: str, scores: dict[str, float]) -> list[str]:
@@ -166,6 +184,7 @@ def add_segment(sub: argparse._SubParsersAction) -> None:
         "suffix gets .png)",
     )
     add_max_deviation(p)
+    add_max_speed(p)
     p.set_defaults(run=_run_segment)
 
 
@@ -176,10 +195,11 @@ def _run_segment(args: argparse.Namespace) -> None:
 
     output = output_file(args.output)
     plot = plot_file(args.plot, default_name="segmentation.png")
-    demo = load_demo(args.demo)
+    demo = load_demo(args.demo, max_speed=args.max_speed)
     segmented = learn_segmentation(demo, modes=args.modes, max_deviation=args.max_deviation / 1e3)
+    _report_drops(segmented)
     labels = segmented.labels_per_input_frame()
-    rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(demo.t, labels, strict=True))]
+    rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(segmented.t_input, labels, strict=True))]
     if plot is not None:
         from ..plots import plot_segmentation
 
