@@ -14,6 +14,7 @@ def test_cable_pivots_recovered_from_two_demos():
     model = fit_task(demos, modes="auto", constraints="auto")
     assert [m.constraint_type for m in model.modes] == ["free", "radius", "radius"]
     assert model.pose_kind == "position"
+    assert model.monitor == {"force_threshold": 6.0, "window": 8}  # the paper's cable rule
     truth = cable_demo(seed=0).truth
     for mode, true in zip(model.modes[1:], truth[1:], strict=True):
         assert np.linalg.norm(mode.params["center"] - true["center"]) < 0.01  # 1 cm
@@ -24,6 +25,7 @@ def test_rake_plane_and_hinge_recovered():
     synthetic = rake_demo(seed=0)
     model = fit_task([synthetic.demo], modes=3, constraints="auto")
     assert [m.constraint_type for m in model.modes] == ["free", "line_on_plane", "hinge"]
+    assert model.monitor == {"force_threshold": 1.4, "window": 6}  # a surface: not the cable's 6 N
     normal = model.modes[1].params["normal"] * np.sign(model.modes[1].params["normal"][2])
     angle = np.degrees(np.arccos(np.clip(normal @ synthetic.truth[1]["normal"], -1, 1)))
     assert angle < 1.0

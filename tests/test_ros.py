@@ -104,17 +104,21 @@ def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(r
     try:
         publisher.wait_for_node(60)
         wait_until(lambda: connected(subscribers), 60, "the node's outputs")
-        publisher.stream(T_tcp[300:1300], wrench_tcp[300:1300], 500.0)  # taut around pivot 0
+        # 200 Hz: on a loaded machine a 500 Hz stream can queue up in the node for longer
+        # than the pause, which then never looks like one (the latency is the benchmark's)
+        first, second = slice(300, 1300, 2), slice(1300, 1800, 2)  # taut around pivot 0, 1
+        publisher.stream(T_tcp[first], wrench_tcp[first], 200.0)
         last = publisher.stamps[-1]
         time.sleep(0.5)  # the publisher is gone
-        publisher.stream(T_tcp[1300:1800], wrench_tcp[1300:1800], 500.0)  # taut around pivot 1
-        wait_until(lambda: len(recorder.modes) >= 1501, 20, "every answer")
+        publisher.stream(T_tcp[second], wrench_tcp[second], 200.0)
+        n = len(publisher.stamps) + 1
+        wait_until(lambda: min(len(recorder.modes), len(recorder.wrench_stamps)) >= n, 20, "every answer")
     finally:
         stop_node(node)
     stamps = np.asarray(recorder.wrench_stamps)
     targets = np.asarray(recorder.wrench_targets)
     assert len(recorder.modes) == len(stamps)  # nothing lost on one topic only
-    during_pause = np.flatnonzero((stamps > last) & (stamps < publisher.stamps[1000]))
+    during_pause = np.flatnonzero((stamps > last) & (stamps < publisher.stamps[500]))
     assert len(during_pause) == 1  # fell back once, said once
     fallback = during_pause[0]
     assert stamps[fallback] - last < 0.5  # in the pause
@@ -124,7 +128,7 @@ def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(r
     assert after[0] == "free_space"  # the first sample after the gap: a clock jump, refused
     # the answers are the online loop's on the same stamps (the pose topic may lag by a sample)
     loop = OnlineLoop(TaskModel.load(model), load_object_to_tcp(spec))
-    samples = zip(publisher.stamps, T_tcp[300:1800], wrench_tcp[300:1800], strict=True)
+    samples = zip(publisher.stamps, T_tcp[300:1800:2], wrench_tcp[300:1800:2], strict=True)
     expected = [loop.step(t, T, w).mode for t, T, w in samples]
     published = set(publisher.stamps)
     answers = [mode for mode, stamp in zip(recorder.modes, stamps, strict=True) if stamp in published]

@@ -21,7 +21,7 @@ from .demonstration import Demonstration
 from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
-from .model import DEFAULT_MONITOR, Mode, TaskModel
+from .model import Mode, TaskModel
 from .segments import Segmentation
 
 #: A mode needs at least this many frames (pooled over demos) to be fitted.
@@ -107,8 +107,8 @@ def learn_task(
     known: Known | None = None,
     use_labels: bool = False,
     max_deviation: float = 0.003,
-    force_threshold: float = DEFAULT_MONITOR["force_threshold"],
-    window: int = DEFAULT_MONITOR["window"],
+    force_threshold: float | None = None,
+    window: int | None = None,
     random_state: int = 0,
 ) -> TaskFit:
     """:func:`fit_task`, returning the intermediate results too (for figures and messages).
@@ -116,7 +116,9 @@ def learn_task(
     ``use_labels`` segments by the files' stored labels instead of the GMM; ``max_deviation``
     [m] gates frames whose keypoints don't fit a rigid pose and is the model error the
     segmentation and the constraint selection tolerate (the same trust in the tracking);
-    ``force_threshold`` [N] and ``window`` [samples] are stored for the online monitor.
+    ``force_threshold`` [N] and ``window`` [samples] are stored for the online monitor; None:
+    the paper's for the fitted model's kind of task (:func:`contactlearn.online.task_kind`:
+    6 N / 8 when every contact is a cable's tension, 1.4 N / 6 with a surface contact).
     """
     if not demos:
         msg = "fit: expected at least one demonstration"
@@ -159,9 +161,20 @@ def learn_task(
         fits.append(fit)
         scores.append(score)
     modes_out = tuple(_mode(index, fit, results[0]) for index, fit in enumerate(fits))
-    monitor = {"force_threshold": float(force_threshold), "window": int(window)}
+    monitor = _monitor_settings(tuple(fit.type for fit in fits), force_threshold, window)
     model = TaskModel(modes_out, pose_kind=pose_kind, monitor=monitor)
     return TaskFit(model, tuple(results), tuple(fits), tuple(scores))
+
+
+def _monitor_settings(types: tuple[str, ...], force_threshold: float | None, window: int | None) -> dict:
+    """The free-space rule stored in the model: as given, else the paper's for its kind of task."""
+    from .online import PAPER_SETTINGS, task_kind
+
+    paper = PAPER_SETTINGS[task_kind(types)]
+    return {
+        "force_threshold": float(paper.force_threshold if force_threshold is None else force_threshold),
+        "window": int(paper.window if window is None else window),
+    }
 
 
 def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:

@@ -212,7 +212,8 @@ class Stream:
 def _mode(name: str, kind: str, params: dict, poses: np.ndarray) -> Mode:
     t = np.arange(len(poses)) / 20.0  # demonstrations at 20 Hz
     params = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
-    return Mode(name, kind, params, {"n_frames": len(poses)}, t, poses)
+    fit = {"n_frames": len(poses), "rms": 0.0, "max": 0.0, "converged": True}  # exact geometry
+    return Mode(name, kind, params, fit, t, poses)
 
 
 def _sphere_arc(center: np.ndarray, radius: float, start: np.ndarray, end: np.ndarray, n: int):

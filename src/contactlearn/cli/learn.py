@@ -55,16 +55,15 @@ def add_fit(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--force-threshold",
         type=positive_number,
-        default=6.0,
         metavar="N",
-        help="free-space force threshold stored for the monitor [N] (paper: 6 cable, 1.4 rake)",
+        help="free-space force threshold stored for the monitor [N]; default: the paper's for the "
+        "model's kind of task, 6 when every contact is a cable's tension, else 1.4 (the rake's)",
     )
     p.add_argument(
         "--window",
         type=positive_count,
-        default=8,
         metavar="SAMPLES",
-        help="free-space window stored for the monitor (paper: 8 cable, 6 rake)",
+        help="free-space window stored for the monitor; default: the paper's, 8 cable, 6 rake",
     )
     p.set_defaults(run=_run_fit)
 

@@ -71,6 +71,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         metavar="FILE.json",
         help="at exit, write the receive-to-publish times there (default: none)",
     )
+    p.add_argument(
+        "remaps",
+        nargs="*",
+        metavar="FROM:=TO",
+        help="ROS remappings, e.g. /contactlearn/target_pose:=/my_controller/target_frame",
+    )
     p.set_defaults(run=_run_ros)
 
 
@@ -118,9 +124,13 @@ def _connect(rospy: Any, args: argparse.Namespace) -> None:
     if not rosgraph.is_master_online():
         msg = f"no ROS master at {rosgraph.get_master_uri()} (start roscore, or set ROS_MASTER_URI)"
         raise ContactLearnError(msg)
+    bad = [item for item in args.remaps if ":=" not in item]
+    if bad:
+        msg = f"expected remappings FROM:=TO, got {' '.join(bad)!r}"
+        raise ContactLearnError(msg)
     if args.use_sim_time:
         rosgraph.Master(f"/{args.name}").setParam("/use_sim_time", True)
-    rospy.init_node(args.name, anonymous=False)
+    rospy.init_node(args.name, anonymous=False, argv=["contactlearn", *args.remaps])
 
 
 def _settings(rospy: Any, model: Any, args: argparse.Namespace) -> Any:
