@@ -59,7 +59,8 @@ def one_run(task: str, seed: int, *, variants: list[str] | None = None, **change
 
 def seeds_table(rows: list[dict]) -> str:
     lines = [
-        "| task | seed | detection | unperturbed | success | recoveries [s] | geometry error | ablation success |",
+        "| task | seed | detection | unperturbed | success | recoveries [s] | geometry error "
+        "| ablation success |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in rows:
