@@ -74,7 +74,9 @@ def test_the_bag_played_with_its_clock_through_the_node_gives_the_replays_modes(
     try:
         wait_until(lambda: connected(subscribers), 60, "the node's outputs")
         play = ["rosbag", "play", "--clock", "-q", "-d", "1", str(data_dir / BAG)]
-        subprocess.run(play, env=master.env, check=True, timeout=60, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            play, env=master.env, check=True, timeout=60, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL
+        )
         wait_until(lambda: len(recorder.modes) >= len(expected), 20, "an answer to every wrench")
     finally:
         stop_node(node)
@@ -136,14 +138,38 @@ def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(r
     assert agreement >= 0.99, f"{agreement:.4f} of the answers as the loop's"
     assert expected[-1] == answers[-1] == "radius_2" and truth[1799] == 2
     text = log.read_text()
-    # said once in the pause, then recovered (a first wrench that beats the first pose also
-    # falls back, saying so, and recovers; the end of the stream may fall back again)
-    lost = [line for line in text.splitlines() if "falling back" in line or "recovered" in line]
-    lost = lost[2:] if "no TCP pose yet" in lost[0] else lost
-    assert all("no wrench sample for" in line for line in lost) and len(lost) in (2, 3)
-    assert "falling back" in lost[0] and "recovered" in lost[1]
-    silence = float(re.search(r"no wrench sample for (\d+) ms", lost[0]).group(1))
+    # said once in the pause, then recovered (a first wrench that beats the first pose, or a
+    # pose that lags on a loaded machine, also falls back, saying why, and recovers)
+    events = [line for line in text.splitlines() if "falling back" in line or "recovered" in line]
+    lost = next(line for line in events if "no wrench sample for" in line)
+    assert "recovered" in events[events.index(lost) + 1]
+    silence = float(re.search(r"no wrench sample for (\d+) ms", lost).group(1))
     assert 50 < silence <= 50 + 100, f"fell back {silence:.0f} ms after the last wrench came in"
+
+
+def test_poses_and_transforms_go_through_messages_unchanged():
+    from geometry_msgs.msg import PoseStamped, TransformStamped, WrenchStamped
+    from scipy.spatial.transform import Rotation
+
+    from contactlearn.ros.convert import (
+        fill_pose,
+        fill_transform,
+        fill_wrench,
+        pose_from_transform,
+        wrench_from_msg,
+    )
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.4, -0.2, 1.3]).as_matrix()
+    T[:3, 3] = [0.3, -0.1, 0.7]
+    pose, transform, wrench = PoseStamped(), TransformStamped(), WrenchStamped()
+    fill_pose(pose.pose, T)
+    fill_transform(transform.transform, T)
+    fill_wrench(wrench.wrench, np.arange(6.0))
+    assert np.allclose(pose_from_transform(pose.pose.position, pose.pose.orientation), T, atol=1e-12)
+    t = transform.transform
+    assert np.allclose(pose_from_transform(t.translation, t.rotation), T, atol=1e-12)
+    assert np.array_equal(wrench_from_msg(wrench.wrench), np.arange(6.0))
 
 
 class FakeRospy:

@@ -37,17 +37,15 @@ def fill_wrench(wrench: Any, values: Array) -> None:
 
 def fill_pose(pose: Any, T: Array) -> None:
     """Write (4, 4) into a ``geometry_msgs/Pose`` (position, orientation as x, y, z, w)."""
-    q = Rotation.from_matrix(T[:3, :3]).as_quat()
-    p = pose.position
-    p.x, p.y, p.z = (float(v) for v in T[:3, 3])
-    o = pose.orientation
-    o.x, o.y, o.z, o.w = (float(v) for v in q)
+    _fill(pose.position, pose.orientation, T)
 
 
 def fill_transform(transform: Any, T: Array) -> None:
     """Write (4, 4) into a ``geometry_msgs/Transform``."""
+    _fill(transform.translation, transform.rotation, T)
+
+
+def _fill(point: Any, quaternion: Any, T: Array) -> None:
     q = Rotation.from_matrix(T[:3, :3]).as_quat()
-    v = transform.translation
-    v.x, v.y, v.z = (float(x) for x in T[:3, 3])
-    o = transform.rotation
-    o.x, o.y, o.z, o.w = (float(x) for x in q)
+    point.x, point.y, point.z = (float(v) for v in T[:3, 3])
+    quaternion.x, quaternion.y, quaternion.z, quaternion.w = (float(v) for v in q)

@@ -1,8 +1,12 @@
-"""``contactlearn ros``: the online loop as a ROS 1 node.
+"""``contactlearn ros``: the online loop (:class:`~contactlearn.online.OnlineLoop`) as a ROS 1
+node.
 
-Subscribes ``geometry_msgs/WrenchStamped`` (the F/T sensor) and takes the TCP pose from ``/tf``
-(or a ``geometry_msgs/PoseStamped`` topic); for every wrench message it publishes, in this
-order, ``~mode`` hmm
+It subscribes ``geometry_msgs/WrenchStamped`` (the F/T sensor) and takes the TCP pose from
+``/tf`` at the wrench's stamp (or from a ``geometry_msgs/PoseStamped`` topic). For every wrench
+message it publishes :data:`OUTPUT_TOPICS` in their order, the stamped ones with the wrench's
+stamp; the target wrench in FZI ``cartesian_controllers``' convention (what the robot exerts:
+``-F_d``, TCP axes). A watchdog thread falls back when no wrench comes for the stale timeout.
+The wrench callback never raises; what goes wrong is logged once.
 """
 
 from __future__ import annotations
