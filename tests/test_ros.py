@@ -58,11 +58,11 @@ def test_the_bag_played_with_its_clock_through_the_node_gives_the_replays_modes(
 
     from contactlearn.bags import load_object_to_tcp, read_wrench_recording, replay_recording
     from contactlearn.demonstration import load_demo
-    from contactlearn.pipeline import learn_task
+    from contactlearn.pipeline import fit_task
     from contactlearn.ros.bench import Recorder, start_node, stop_node
 
     master, folder = ros
-    model = learn_task([load_demo(data_dir / "demos" / "plug_threading_1.csv")]).model
+    model = fit_task([load_demo(data_dir / "demos" / "plug_threading_1.csv")]).model
     model_path = folder / "plug_threading_1.json"
     model.save(model_path)
     spec = f"{data_dir / 'object_to_tcp.json'}:cable"
