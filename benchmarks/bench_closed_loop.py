@@ -6,8 +6,9 @@ perturbations, the F_d = 0 ablation): detection accuracy, task success, recoveri
 geometry's error; a table per task and the raw numbers as JSON.
 
 ``python benchmarks/bench_closed_loop.py settings [--seeds 100-104]``: the constraint-aware
-episode with the demo's settings (:data:`contactlearn.sim.tasks.TASKS`) and with each setting
-put back to the paper's value, one at a time: why the demo departs from the paper.
+episode with each of the demo's settings (:data:`contactlearn.sim.tasks.TASKS`) put back to the
+paper's value, one at a time, to compare with ``seeds`` on the same seeds: why the demo departs
+from the paper.
 
 Seeds 0-23 were looked at while building the simulation; 100 and up never were.
 """
@@ -95,7 +96,7 @@ def main() -> None:
         print(seeds_table(rows))
     else:
         for task in tasks:
-            configs = [{}] + [{k: v} for k, v in PAPER_VALUES[task].items()]
+            configs = [{k: v} for k, v in PAPER_VALUES[task].items()]  # the demo's: see "seeds"
             for changes in configs:
                 for seed in seed_range(args.seeds or "100-104"):
                     rows.append(one_run(task, seed, variants=["constraint_aware"], **changes))

@@ -282,6 +282,10 @@ class OnlineLoop:
         silence = f"no wrench sample for {1e3 * (now - last):.0f} ms (stale timeout)"
         return self._fall_back(now, silence, None)
 
+    def refuse(self, t: float, reason: str) -> OnlineOutput:
+        """The fallback output for a sample the transport could not even read (at ``t`` [s])."""
+        return self._fall_back(t, reason, None)
+
     # --- internals ---------------------------------------------------------------------------
 
     def _pose_staleness(self, t: float, pose_t: float | None) -> str:

@@ -68,6 +68,8 @@ def _run_sim(args: argparse.Namespace) -> None:
                 variants=["constraint_aware"],
                 max_time=args.max_time,
             )
+        except ContactLearnError as problem:
+            raise ContactLearnError(f"{problem}{session._node_tail() if session else ''}") from None
         finally:
             if session is not None:
                 session.close()

@@ -33,6 +33,7 @@ def import_rospy() -> ModuleType:
 
     # Debian's rospy calls threading's notifyAll (deprecated since Python 3.10): not ours to say
     warnings.filterwarnings("ignore", category=DeprecationWarning, module="rospy|rosgraph|tf2_ros|genpy")
+    warnings.filterwarnings("ignore", category=ResourceWarning)  # rospy leaves sockets to the GC
     try:
         return importlib.import_module("rospy")
     except ImportError:

@@ -152,9 +152,10 @@ def start_node(
         "--object-to-tcp",
         object_to_tcp,
     ]
-    return subprocess.Popen(
-        [*command, *extra], env=env, stdin=subprocess.DEVNULL, stdout=log.open("wb"), stderr=subprocess.STDOUT
-    )
+    with log.open("wb") as out:  # the child keeps its own copy of the descriptor
+        return subprocess.Popen(
+            [*command, *extra], env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT
+        )
 
 
 def stop_node(process: subprocess.Popen, timeout: float = 20.0) -> int:

@@ -109,11 +109,22 @@ class ContactNode:
                 out = self.loop.step(stamp.to_sec(), T_tcp, wrench, pose_t=pose_t)
                 self._publish(out, stamp)
                 self._log_event(out)
-        except Exception as error:  # the callback must never raise: say it once, go on
-            self._warn_once(type(error).__name__, f"wrench callback failed ({error}); sample skipped")
+        except Exception as error:  # the callback must never raise: fall back, say it once
+            self._warn_once(type(error).__name__, f"wrench callback failed ({type(error).__name__}: {error})")
+            self._answer_refused(msg, f"unreadable sample ({type(error).__name__}: {error})")
         if self.n_answered < len(self._latency):
             self._latency[self.n_answered] = time.perf_counter() - received
         self.n_answered += 1
+
+    def _answer_refused(self, msg: Any, reason: str) -> None:
+        try:
+            with self._lock:
+                stamp = msg.header.stamp
+                out = self.loop.refuse(stamp.to_sec(), reason)
+                self._publish(out, stamp)
+                self._log_event(out)
+        except Exception as error:  # not even a stamp: nothing to answer
+            self._warn_once("refused", f"could not answer a wrench message ({error})")
 
     def _on_pose(self, msg: Any) -> None:
         self._pose = (pose_from_transform(msg.pose.position, msg.pose.orientation), msg.header.stamp.to_sec())

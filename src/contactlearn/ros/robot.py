@@ -34,6 +34,8 @@ Array = NDArray[np.float64]
 CLOCK_OFFSET = 100.0
 #: How long [s, wall] the robot waits for the node's answer to one wrench before giving up.
 ANSWER_TIMEOUT = 30.0
+#: ... and to the very first one, before publishing it again.
+FIRST_ANSWER_TIMEOUT = 5.0
 
 
 class _Estimate(NamedTuple):
@@ -132,7 +134,15 @@ class RosRobot:
             self.admittance.reset(T_tcp_in_base)
         stamp = self.rospy.Time.from_sec(CLOCK_OFFSET + self._t)
         self._publish(stamp, T_tcp_in_base, wrench_tcp)
-        mode, residuals, target, wrench_target = self._answer(stamp)
+        first = self._t == 0.0
+        answer = self._answer(stamp, timeout=FIRST_ANSWER_TIMEOUT if first else ANSWER_TIMEOUT)
+        if answer is None and first:  # the very first message can be lost as connections settle
+            self._publish(stamp, T_tcp_in_base, wrench_tcp)
+            answer = self._answer(stamp, timeout=ANSWER_TIMEOUT)
+        if answer is None:
+            msg = f"the contactlearn node did not answer the wrench at t={stamp.to_sec():.3f} s"
+            raise ContactLearnError(msg)
+        mode, residuals, target, wrench_target = answer
         self._t += dt
         if target is None:  # the node holds nothing yet (no pose seen): stay
             target = self._hold if self._hold is not None else np.asarray(T_tcp_in_base, dtype=np.float64)
@@ -159,26 +169,32 @@ class RosRobot:
             self._answers[name].append(msg)
             self._arrived.notify_all()
 
-    def _answer(self, stamp: Any) -> tuple[str, list[float], Array | None, Array]:
+    def _answer(self, stamp: Any, *, timeout: float) -> tuple[str, list[float], Array | None, Array] | None:
         """The node's mode, residuals, target pose (None when it sent none) and target wrench
-        for the wrench stamped ``stamp``."""
+        for the wrench stamped ``stamp``; None if none came within ``timeout`` [s, wall].
+        Answers to earlier stamps (a repeated first message) are dropped."""
         answers = self._answers
-        deadline = time.monotonic() + ANSWER_TIMEOUT
+        deadline = time.monotonic() + timeout
         with self._arrived:
-            while not (answers["target_wrench"] and answers["mode"] and answers["residuals"]):
-                if not self._arrived.wait(timeout=max(deadline - time.monotonic(), 0.0)):
-                    msg = f"the contactlearn node did not answer the wrench at t={stamp.to_sec():.3f} s"
+            while True:
+                while not (answers["target_wrench"] and answers["mode"] and answers["residuals"]):
+                    if not self._arrived.wait(timeout=max(deadline - time.monotonic(), 0.0)):
+                        return None
+                wrench = answers["target_wrench"].popleft()
+                mode, residuals = answers["mode"].popleft().data, list(answers["residuals"].popleft().data)
+                if wrench.header.stamp == stamp:
+                    break
+                if wrench.header.stamp > stamp:
+                    answered = wrench.header.stamp.to_sec()
+                    msg = f"the node answered t={answered:.3f} s to t={stamp.to_sec():.3f} s"
                     raise ContactLearnError(msg)
-            wrench = answers["target_wrench"].popleft()
-            mode, residuals = answers["mode"].popleft().data, list(answers["residuals"].popleft().data)
-            if wrench.header.stamp != stamp:
-                msg = f"the node answered t={wrench.header.stamp.to_sec():.3f} s to t={stamp.to_sec():.3f} s"
-                raise ContactLearnError(msg)
             pose_deadline = time.monotonic() + 0.2  # published before the wrench; rarely later
-            while not answers["target_pose"] and time.monotonic() < pose_deadline:
+            while not any(m.header.stamp == stamp for m in answers["target_pose"]):
+                if time.monotonic() > pose_deadline:
+                    break
                 self._arrived.wait(timeout=0.01)
             target = None
-            while answers["target_pose"]:
+            while answers["target_pose"] and answers["target_pose"][0].header.stamp <= stamp:
                 message = answers["target_pose"].popleft()
                 if message.header.stamp == stamp:
                     target = pose_from_transform(message.pose.position, message.pose.orientation)
