@@ -1,6 +1,8 @@
 """The task model: one fitted constraint and one demonstrated trajectory per contact mode.
 
-Stored as versioned JSON (``"format": "contactlearn.task"``, ``"version": 1``), never pickle.
+Stored as versioned JSON (``"format": "contactlearn.task"``, ``"version": 2``), never pickle.
+Version 2 adds ``fit.per_demo`` (each pooled demonstration's own value of a nuisance parameter,
+a radius per take); version 1 files load as they are.
 Loading checks every field and raises :class:`~contactlearn.errors.ModelFormatError` naming the
 file and the field.
 """
@@ -25,7 +27,14 @@ from .geometry import check_poses
 from .keypoints import PoseKind
 
 FORMAT = "contactlearn.task"
-VERSION = 1
+VERSION = 2
+
+#: Spacing [m] of the demonstrated poses a model stores: a pose is kept when a keypoint has
+#: moved this far from the last kept one. The trajectory follower takes a pose as reached within
+#: its advance distance (1 cm by default), so its target then lies 1 to 1.5 cm ahead instead of
+#: 1 cm plus one frame's travel; finer steps only hold the tracking noise (1 mm here), which in
+#: a still stretch makes every frame differ from the last by ~1.4 mm but rarely (0.2 %) by 5 mm.
+TRAJECTORY_SPACING = 0.005
 
 #: The paper's online settings for the cable task, used when a model states none.
 DEFAULT_MONITOR = {"force_threshold": 6.0, "window": 8}
@@ -149,6 +158,42 @@ class TaskModel:
         return cls(modes=modes, pose_kind=pose_kind, monitor=monitor)
 
 
+def trajectory_at_spacing(
+    poses: NDArray[np.float64], keypoints: NDArray[np.float64], *, spacing: float = TRAJECTORY_SPACING
+) -> NDArray[np.intp]:
+    """Indices of the demonstrated poses to store: the first, then each one where a keypoint has
+    moved ``spacing`` [m] from the last kept pose, and the last.
+
+    Parameters
+    ----------
+    poses : (N, 4, 4) object in base frame [m]
+    keypoints : (K, 3) object frame [m] (the origin alone for a position-only object)
+    spacing : [m]
+
+    Returns
+    -------
+    (M,) increasing indices into ``poses``, M <= N
+    """
+    if len(poses) <= 2:
+        return np.arange(len(poses))
+    points = np.einsum("nij,kj->nki", poses[:, :3, :3], keypoints) + poses[:, None, :3, 3]
+    kept, last, n = [0], 0, len(points)
+    start, block = 1, 64
+    while start < n:  # the next pose far enough from the last kept one, in growing blocks
+        stop = min(n, start + block)
+        moved = np.linalg.norm(points[start:stop] - points[last], axis=-1).max(axis=-1)
+        far = np.flatnonzero(moved >= spacing)
+        if far.size:
+            last = start + int(far[0])
+            kept.append(last)
+            start, block = last + 1, 64
+        else:
+            start, block = stop, 2 * block
+    if kept[-1] != n - 1:
+        kept.append(n - 1)
+    return np.asarray(kept)
+
+
 def _mode_to_dict(mode: Mode) -> dict[str, Any]:
     return {
         "name": mode.name,
@@ -228,6 +273,19 @@ def _fit_from_dict(fit: dict[str, Any], cls: type[Constraint], reader: _Reader, 
             out[key] = reader.checked(checks.count, value, f"{where}.{key}")
         elif kind == "length":
             out[key] = reader.checked(checks.non_negative, value, f"{where}.{key}")
+    per_demo = reader.mapping(fit, "per_demo", where=where, required=False)
+    for key, value in per_demo.items():
+        if key not in cls.nuisance:
+            has = ", ".join(cls.nuisance) or "none"
+            reader.fail(
+                f"{where}.per_demo.{key}", f"no per-demonstration '{key}' in a '{cls.type}' (has {has})"
+            )
+        values = reader.array(value, f"{where}.per_demo.{key}", (-1,))
+        if len(values) < 2 or np.any(values < 0):
+            reader.fail(
+                f"{where}.per_demo.{key}", "expected two or more lengths >= 0 [m], one per demonstration"
+            )
+        out["per_demo"] = {**out.get("per_demo", {}), key: values.tolist()}
     covariance = reader.mapping(fit, "covariance", where=where, required=False)
     sizes = {p.name: p.size for p in cls.params}
     for key, value in covariance.items():

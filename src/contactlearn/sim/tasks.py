@@ -87,6 +87,5 @@ def make_controller(
         alpha=settings.alpha,
         alpha_next=settings.alpha_next,
         desired_wrench=desired_force,
-        advance_timeout=demonstrated_frame_interval(model),
         monitor=ContactMonitor(model, hysteresis=settings.hysteresis),
     )
