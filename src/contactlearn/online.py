@@ -206,7 +206,6 @@ class OnlineLoop:
                 alpha_next=s.alpha_next,
                 desired_wrench=s.desired_wrench,
                 monitor=self.monitor,
-                advance_timeout=demonstrated_frame_interval(model),
             )
             if control
             else None
@@ -333,15 +332,3 @@ class OnlineLoop:
             estimate,
         )
 
-
-def demonstrated_frame_interval(model: TaskModel) -> float:
-    """[s] the median time between demonstrated poses.
-
-    The follower advances to the next demonstrated pose at the latest after this long, so the
-    robot replays a demonstration no slower than it was shown even where the desired force
-    holds it off the path by more than the 1 cm advance distance (F_d / K: 2.4 cm at 6 N and
-    250 N/m).
-    """
-    steps = np.concatenate([np.diff(mode.trajectory_t) for mode in model.modes])
-    steps = steps[steps > 0]
-    return float(np.median(steps)) if len(steps) else 1.0

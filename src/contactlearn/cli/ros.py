@@ -50,6 +50,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--sensor-frame", metavar="F", help="tf frame of the F/T sensor if not the TCP (default: the TCP)"
     )
     p.add_argument(
+        "--pose-wait",
+        type=positive_number,
+        default=0.001,
+        metavar="S",
+        help="wait this long [s, wall] for the TCP pose at the wrench's stamp before using the latest",
+    )
+    p.add_argument(
         "--task", choices=("cable", "rake"), help="the paper's settings of this task (default: the model's)"
     )
     for name, (kind, metavar, text) in SETTINGS.items():
@@ -94,7 +101,9 @@ def _run_ros(args: argparse.Namespace) -> None:
     from ..ros.node import ContactNode, Topics, latency_summary
 
     loop = OnlineLoop(model, T_object_in_tcp, settings)
-    topics = Topics(args.wrench_topic, args.base_frame, args.tcp_frame, args.pose_topic, args.sensor_frame)
+    topics = Topics(
+        args.wrench_topic, args.base_frame, args.tcp_frame, args.pose_topic, args.sensor_frame, args.pose_wait
+    )
     node = ContactNode(loop, topics, record_latency=1_000_000 if args.latency_log else 0)
     rospy.loginfo(f"contactlearn: running on {args.model}, settings {settings.to_dict()}")
     rospy.spin()

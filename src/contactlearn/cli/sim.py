@@ -129,10 +129,7 @@ class _RosSession:
             from ..ros.bench import start_node
 
             self.node = start_node(model_path, spec, _environment(), self.work / "node.out", *flags)
-        try:
-            robot.wait_for_node(timeout=600.0 if self.args.external_node else 60.0)
-        except ContactLearnError as problem:
-            raise ContactLearnError(f"{problem}{self._node_tail()}") from None
+        robot.wait_for_node(timeout=600.0 if self.args.external_node else 60.0)
         say("the node answers; running the episode through ROS")
         return robot
 
@@ -153,7 +150,7 @@ class _RosSession:
 
 def _node_flags(settings: Any) -> list[str]:
     """The node's flags for the episode's online settings, and simulated time."""
-    flags = ["--use-sim-time"]
+    flags = ["--use-sim-time", "--pose-wait", "0.05"]  # lock-step: the pose of this very step
     for name in ("force_threshold", "window", "alpha", "alpha_next", "hysteresis", "stale_timeout"):
         flags += ["--" + name.replace("_", "-"), repr(getattr(settings, name))]
     return flags + ([] if settings.desired_wrench else ["--no-desired-wrench"])

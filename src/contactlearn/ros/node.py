@@ -46,6 +46,8 @@ class Topics:
     tcp_frame: str = "tool0_controller"
     pose: str | None = None
     sensor_frame: str | None = None
+    #: [s, wall] how long to wait for the TCP pose at the wrench's stamp before taking the latest
+    pose_wait: float = 0.001
 
 
 class ContactNode:
@@ -169,11 +171,13 @@ class ContactNode:
     def _tcp_pose(self, stamp: Any) -> tuple[Array | None, float | None]:
         """(T_tcp_in_base, its stamp [s]): from the pose topic, or tf at the wrench stamp (the
         latest when tf has not reached it yet); (None, None) before any."""
-        if self.topics.pose is not None:
+        topics = self.topics
+        if topics.pose is not None:
+            self._wait(lambda: self._pose is not None and self._pose[1] >= stamp.to_sec())
             return self._pose if self._pose is not None else (None, None)
         import tf2_ros
 
-        topics = self.topics
+        self._wait(lambda: self._tf.can_transform(topics.base_frame, topics.tcp_frame, stamp))
         try:
             t = self._tf.lookup_transform(topics.base_frame, topics.tcp_frame, stamp)
         except tf2_ros.ExtrapolationException:
@@ -187,6 +191,16 @@ class ContactNode:
             return None, None
         pose = pose_from_transform(t.transform.translation, t.transform.rotation)
         return pose, t.header.stamp.to_sec()
+
+    def _wait(self, ready: Any) -> None:
+        """Poll ``ready()`` for up to ``pose_wait`` (wall time: simulated time may stand still)."""
+        if ready():
+            return
+        deadline = time.perf_counter() + self.topics.pose_wait
+        while time.perf_counter() < deadline:
+            time.sleep(0.0001)
+            if ready():
+                return
 
     # --- outputs -----------------------------------------------------------------------------
 

@@ -79,7 +79,6 @@ def make_controller(
     """
     from ..control import ConstraintAwareController
     from ..monitor import ContactMonitor
-    from ..online import demonstrated_frame_interval
 
     return ConstraintAwareController(
         model,
