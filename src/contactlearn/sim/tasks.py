@@ -43,20 +43,19 @@ class TaskSettings:
 
 
 #: Where these differ from the paper's (cable: 6 N, 8 samples, alpha 12 N, alpha_next 6 N;
-#: rake: 1.4 N, 6 samples, 4 N, 6 N), the simulation needs it:
+#: rake: 1.4 N, 6 samples, 4 N, 6 N), each put back alone on seeds 100-101 (docs/closed-loop.md,
+#: "Settings"; ``benchmarks/bench_closed_loop.py settings``):
 #:
-#: - cable window 50 samples (0.1 s): the simulated cable is near-rigid (0.5 mm at 600 N), so a
-#:   robot reaching it taut bounces off for up to 0.1 s; with 8 samples every bounce reads as
-#:   free space and sends the follower back to the free-space demonstration;
-#: - cable alpha_next 8 N: the approach term must beat the 6 N free-space threshold to make the
-#:   contact it approaches; alpha 20 N: in the taut mode the approach term toward pivot 1
-#:   (8 N) pulls against the cable, and the tension must stay well above 6 N;
-#: - cable hysteresis 0.03: where the cable hooks, the two taut modes load the plug almost alike,
-#:   and the monitor should follow the plug as soon as their residuals part;
-#: - rake threshold 2.5 N, window 25 samples (50 ms): replaying the demonstration the robot
-#:   accelerates the rake so that the sensor reads up to 2 N of inertia in free space, and the
-#:   edge bounces on touching down; alpha 10 N: at 4 N the edge lifts off the table where the
-#:   stroke turns and rolls.
+#: - cable alpha 20 N: at 12 N the task fails on both seeds (the approach term toward pivot 1
+#:   pulls against the cable, and the tension must stay well above the 6 N threshold);
+#: - cable hysteresis 0.03: at 0.1 detection falls to 0.96 / 0.87 and seed 101 fails (where the
+#:   cable hooks the two taut modes load the plug alike; the monitor must follow as they part);
+#: - cable window 50 samples (0.1 s): at 8 the unhooking takes 12.6-13.3 s to recover instead
+#:   of 0.2 s (the near-rigid simulated cable bounces a robot reaching it taut for up to 0.1 s);
+#: - cable alpha_next 8 N, rake threshold 2.5 N and window 25: the paper's values did as well on
+#:   those seeds (kept: the seeds 100-109 benchmark was measured with them);
+#: - rake alpha 10 N: at 4 N the task fails on both seeds (the edge lifts off where the stroke
+#:   turns and rolls).
 TASKS: dict[str, TaskSettings] = {
     "cable": TaskSettings(6.0, 50, 20.0, 8.0, CABLE_PERTURBATIONS, hysteresis=0.03),
     "rake": TaskSettings(2.5, 25, 10.0, 6.0, RAKE_PERTURBATIONS),
