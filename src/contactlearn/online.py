@@ -331,4 +331,3 @@ class OnlineLoop:
             event,
             estimate,
         )
-
