@@ -20,7 +20,7 @@ from .demonstration import Demonstration
 from .errors import FitError
 from .geometry import kabsch
 from .keypoints import KeypointPoses, poses_from_keypoints
-from .model import DEFAULT_MONITOR, Mode, TaskModel, trajectory_at_spacing
+from .model import Mode, TaskModel, trajectory_at_spacing
 from .segmentation.methods import Method
 from .segments import Segmentation
 
@@ -76,8 +76,8 @@ def fit_task(
     method: Method = "constraint",
     use_labels: bool = False,
     max_deviation: float = 0.003,
-    force_threshold: float = DEFAULT_MONITOR["force_threshold"],
-    window: int = DEFAULT_MONITOR["window"],
+    force_threshold: float | None = None,
+    window: int | None = None,
     random_state: int = 0,
 ) -> TaskFit:
     """Learn a task model from demonstrations of one task.
@@ -102,7 +102,9 @@ def fit_task(
         Gates frames whose keypoints don't fit a rigid pose; also the model error the
         segmentation and the constraint selection tolerate (the same trust in the tracking).
     force_threshold : float [N], window : int [samples]
-        Stored for the online monitor.
+        Stored for the online monitor; None: the paper's for the fitted model's kind of task
+        (:func:`contactlearn.online.task_kind`: 6 N / 8 when every contact is a cable's
+        tension, 1.4 N / 6 with a surface contact, whose held force a 6 N threshold would miss).
     random_state : int
         Seed of the bootstrap (and of the GMM).
 
@@ -162,9 +164,20 @@ def fit_task(
         fits.append(fit)
         scores.append(score)
     modes_out = tuple(_mode(index, fit, results[0]) for index, fit in enumerate(fits))
-    monitor = {"force_threshold": float(force_threshold), "window": int(window)}
+    monitor = _monitor_settings(tuple(fit.type for fit in fits), force_threshold, window)
     model = TaskModel(modes_out, pose_kind=pose_kind, monitor=monitor)
     return TaskFit(model, tuple(results), tuple(fits), tuple(scores))
+
+
+def _monitor_settings(types: tuple[str, ...], force_threshold: float | None, window: int | None) -> dict:
+    """The free-space rule stored in the model: as given, else the paper's for its kind of task."""
+    from .online import PAPER_SETTINGS, task_kind
+
+    paper = PAPER_SETTINGS[task_kind(types)]
+    return {
+        "force_threshold": float(paper.force_threshold if force_threshold is None else force_threshold),
+        "window": int(paper.window if window is None else window),
+    }
 
 
 def _check_moves(demo: Demonstration, max_deviation: float) -> None:
