@@ -232,12 +232,12 @@ def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_p
     master, _ = ros
     out = tmp_path / "ros"
     command = [sys.executable, "-m", "contactlearn", "sim", "--ros", "--task", task, "--quick"]
-    command += ["--max-time", str(max_time), "-o", str(out)]
+    command += ["--max-time", str(max_time), "-o", str(out), "--plot", str(tmp_path / "episode.png")]
     done = subprocess.run(command, env=master.env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     through_ros = json.loads((out / "metrics.json").read_text())
     in_process = run_demo(task, quick=True, max_time=max_time).metrics["constraint_aware"]
-    assert through_ros["transport"] == "ros"
+    assert through_ros["transport"] == "ros" and (tmp_path / "episode.png").stat().st_size > 10_000
     assert abs(through_ros["episode_s"] - in_process["episode_s"]) < 0.01
     assert abs(through_ros["detection_accuracy"] - in_process["detection_accuracy"]) <= 0.02
     assert through_ros["detection_accuracy"] > 0.9  # and it detects: the comparison has teeth

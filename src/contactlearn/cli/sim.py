@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ContactLearnError
-from ._common import count, positive_number, result, say
+from ._common import count, plot_file, positive_number, result, say
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -29,6 +29,12 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ros", action="store_true", help="through a ROS master and the contactlearn node")
     p.add_argument("-o", "--output", default="out_sim", metavar="DIR", help="folder of metrics and model")
     p.add_argument("--quick", action="store_true", help="no perturbations")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="forces, residuals and modes over the episode (a folder gets episode.png; a name "
+        "without a figure suffix gets .png)",
+    )
     p.add_argument(
         "--max-time", type=positive_number, default=120.0, metavar="S", help="simulated seconds at most"
     )
@@ -51,6 +57,7 @@ def _run_sim(args: argparse.Namespace) -> None:
 
     import_mujoco()
     out = check_output_folder(args.output, flag="-o")
+    plot = plot_file(args.plot, default_name="episode.png")
     if (args.external_node or args.roscore) and not args.ros:
         msg = "--external-node and --roscore need --ros"
         raise ContactLearnError(msg)
@@ -77,6 +84,11 @@ def _run_sim(args: argparse.Namespace) -> None:
     document["transport"] = "ros" if args.ros else "in-process"
     run.model.save(out / "model.json")
     write_text_atomic(out / "metrics.json", json.dumps(document, indent=1) + "\n")
+    if plot is not None:
+        from ..plots import plot_episode
+
+        title = f"{args.task} seed {args.seed}, {document['transport']}"
+        plot_episode(plot, run.logs["constraint_aware"], run.model, title=title)
     keys = ("detection_accuracy", "task_success", "end_error_cm", "episode_s")
     summary = " ".join(
         f"{k}={document[k]:.4g}" if isinstance(document[k], float) else f"{k}={document[k]}" for k in keys
