@@ -303,6 +303,14 @@ def test_the_default_method_does_not_import_scikit_learn():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_a_long_demonstration_is_decided_on_thinned_frames():
+    """max_frames bounds the cost: every frame then takes the nearest decided frame's label."""
+    t, poses, truth = cable_demo(n_spheres=2, seed=0)
+    thinned = ConstraintSegmenter(max_frames=300).fit(PoseTrack(t, poses, "position"))
+    assert thinned.n_modes_ == 3 and thinned.labels_[0].shape == (len(t),)
+    assert np.mean(thinned.labels_[0] == truth) >= 0.94
+
+
 def test_demonstrations_of_one_task_share_the_mode_count():
     one, two = (cable_demo(n_spheres=2, seed=s) for s in (0, 1))
     segmenter = ConstraintSegmenter().fit([PoseTrack(t, poses, "position") for t, poses, _ in (one, two)])

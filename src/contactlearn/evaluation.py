@@ -83,6 +83,7 @@ class FileCandidates:
     costs: dict[int, float]  # count -> least cost, without the penalty
     labels: dict[int, NDArray[np.int_]]  # count -> (N,) labels
     unit: float  # the per-mode penalty at scale 1
+    tolerance: float  # [m] the model error the segmentation allowed
     _types: dict[int, tuple[str, ...]] = field(default_factory=dict)
 
     def count_at(self, scale: float) -> int:
@@ -102,15 +103,15 @@ class FileCandidates:
         return (max(low, 0.0), high)
 
     def types(self, count: int) -> tuple[str, ...]:
-        """The types :func:`select_constraint` gives the modes of the ``count`` segmentation."""
+        """The types of the ``count`` segmentation's modes, as ``fit_task`` gives them: free space
+        first, then what :func:`select_constraint` chooses (tolerating the segmentation's model
+        error)."""
         if count not in self._types:
             kind, labels, keypoints = self.poses.pose_kind, self.labels[count], self.poses.reference
-            self._types[count] = tuple(
-                select_constraint(self.poses.poses[labels == mode], pose_kind=kind, keypoints=keypoints)[
-                    0
-                ].type
-                for mode in range(count)
-            )
+            chosen = [select_constraint(self.poses.poses[labels == mode], pose_kind=kind,
+                                        keypoints=keypoints, tolerance=self.tolerance)[0].type
+                      for mode in range(1, count)]  # fmt: skip
+            self._types[count] = ("free", *chosen)
         return self._types[count]
 
     def agreement(self, count: int) -> float:
@@ -140,7 +141,10 @@ def candidates(demo: Demonstration, *, name: str | None = None, max_modes: int =
             labels[m] = ConstraintSegmenter(n_modes=m, **same).fit(track).labels_[0]
     costs = {m: c for m, c in costs.items() if m in labels}
     reference = None if demo.labels is None else demo.labels[kp.kept]
-    return FileCandidates(name or Path(demo.source).stem, demo, kp, t, reference, costs, labels, unit)
+    tolerance = max(auto.tolerance_, 0.003)
+    return FileCandidates(
+        name or Path(demo.source).stem, demo, kp, t, reference, costs, labels, unit, tolerance
+    )
 
 
 def choose_penalty(train: Sequence[FileCandidates], expected: Mapping[str, Sequence[str]]) -> float:
@@ -226,6 +230,9 @@ def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997
     cls = get_constraint(
         select_constraint(f.poses.poses[in_stage], pose_kind=kind, keypoints=keypoints)[0].type
     )
+    first = int(np.argmax(in_stage))
+    if not cls.n_rows:  # its frames hold no constraint to follow back
+        return float(f.t[first] - f.t[0]), 0.0
     frames = Frames(f.t, f.poses.poses, keypoints, np.ones(len(f.t)), 6 if kind == "pose" else 3, kind,
                     0.003, 0.0, 10, 0.5)  # fmt: skip
     (params,), _ = robust_params(cls, [in_stage], [in_stage], [frames])
@@ -233,7 +240,6 @@ def geometric_start(f: FileCandidates, stage: int, *, probability: float = 0.997
     rows = max(cls.n_rows, 1)
     noise = np.sqrt(np.median(distances[in_stage] ** 2) * rows / chi2_quantile(0.5, rows))
     on = distances <= noise * np.sqrt(chi2_quantile(probability, rows) / rows)
-    first = int(np.argmax(in_stage))
     start = edge_of_run(on, first, -1, f.t, break_time)
     origin = f.poses.poses[:, :3, 3]
     travel = float(np.sum(np.linalg.norm(np.diff(origin[start : first + 1], axis=0), axis=1)))

@@ -54,6 +54,9 @@ RESOLVE_RATIO = 3.0
 SCORE_QUANTILE = 0.8
 #: A verdict is a close call when the held-out residual lies within this factor of the bar.
 CLOSE_CALL = 1.25
+#: The candidates are screened on at most about this many frames (every k-th of each demo); the
+#: chosen type is then fitted to all of them. A choice needs no more; the cost stays linear.
+SCREEN_FRAMES = 4000
 #: Candidate types per pose kind: a single tracked point has no orientation.
 CANDIDATES = {
     "position": ("free", "radius", "point"),
@@ -102,7 +105,8 @@ def select_constraint(
     for name in names:  # a wrong size must be said, not make the types that have it fail
         check_known(get_constraint(name), _known_for(name, known, pose_kind))
     demo_of = _check_groups(groups, len(poses), "selection")
-    held = {name: _held_out(name, poses, kp, _known_for(name, known, pose_kind), demo_of)
+    thin = _thinned(demo_of, SCREEN_FRAMES)
+    held = {name: _held_out(name, poses[thin], kp, _known_for(name, known, pose_kind), demo_of[thin])
             for name in names if get_constraint(name).n_rows}  # fmt: skip
     track_noise = white_noise(point_tracks(poses, kp), demo_of)
     noise = min([track_noise] + [n for _, n, _ in held.values()])
@@ -173,6 +177,12 @@ def _held_out(name: str, poses: Array, keypoints: Array | None, known: dict,
         if scale < best[0]:
             best = (scale, white_noise(cls.residuals(screen.params, poses), groups), bool(screen.per_demo))
     return best
+
+
+def _thinned(groups: Array, count: int) -> Array:
+    """Indices of every k-th frame of each demonstration, k such that about ``count`` remain."""
+    step = max(1, int(np.ceil(len(groups) / count)))
+    return np.concatenate([np.flatnonzero(groups == g)[::step] for g in np.unique(groups)])
 
 
 def _check_candidate(name: str, pose_kind: str) -> None:

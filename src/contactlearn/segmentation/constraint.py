@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..checks import positive
 from ..constraints import CONSTRAINT_TYPES, Constraint, get_constraint
@@ -74,6 +75,10 @@ class ConstraintSegmenter(Settings):
     max_gap : float [s]
         A constrained mode must be *seen* for ``min_duration``: a gap in the frames counts as
         at most this much.
+    max_frames : int
+        A longer demonstration is decided on one frame per ``1 / max_frames`` of its duration
+        (the evidence is weighted by time, so thinning does not change it); every frame then
+        takes the label of the nearest decided one. This keeps the cost linear in the frames.
 
     Attributes
     ----------
@@ -109,6 +114,7 @@ class ConstraintSegmenter(Settings):
         noise_floor: float = 0.001,
         break_time: float = 0.2,
         max_gap: float = 0.5,
+        max_frames: int = 4000,
     ) -> None:
         self.n_modes = n_modes
         self.max_modes = max_modes
@@ -126,6 +132,7 @@ class ConstraintSegmenter(Settings):
         self.noise_floor = noise_floor
         self.break_time = break_time
         self.max_gap = max_gap
+        self.max_frames = max_frames
 
     def fit(self, X: PoseTrack | Sequence[PoseTrack], y: None = None) -> ConstraintSegmenter:
         """Segment the demonstrations of one task: one mode count for all of them.
@@ -140,7 +147,9 @@ class ConstraintSegmenter(Settings):
         self
         """
         self._check_settings()
-        tracks = as_tracks(X)
+        full = as_tracks(X)
+        kept = [_thinned(track.t, self.max_frames) for track in full]
+        tracks = [_subset(track, index) for track, index in zip(full, kept, strict=True)]
         results, task = self._search(tracks, self.tolerance)
         error = _model_error(results)
         if self.noise_factor * error > self.tolerance:  # the data scatter more than the gate allows
@@ -151,8 +160,10 @@ class ConstraintSegmenter(Settings):
         best = results[self.n_modes_]
         rules = BoundaryRules(self.approach_time, self.noise_factor, self.noise_floor, self.break_time,
                               self.min_motion)  # fmt: skip
-        self.labels_ = [place_boundaries(labels, best.types, frames, rules)
-                        for labels, frames in zip(best.labels, task, strict=True)]  # fmt: skip
+        decided = [place_boundaries(labels, best.types, frames, rules)
+                   for labels, frames in zip(best.labels, task, strict=True)]  # fmt: skip
+        self.labels_ = [_nearest(thin.t, labels, whole.t)
+                        for thin, labels, whole in zip(tracks, decided, full, strict=True)]  # fmt: skip
         self.constraint_types_ = best.types
         self.weights_ = [np.eye(self.n_modes_)[labels] for labels in self.labels_]
         return self
@@ -292,6 +303,29 @@ def mode_penalty(min_duration: float, t: Array, n_dof: int) -> float:
     object's DOFs (one for positions, two for poses; a frame's cost counts undescribed DOFs, so
     a pose frame carries twice a position frame's)."""
     return min_duration / float(np.median(np.diff(t))) * n_dof / 3.0
+
+
+def _thinned(t: Array, max_frames: int) -> NDArray[np.int_]:
+    """Indices of the first frame in each of ``max_frames`` equal time bins (all if fewer)."""
+    if len(t) <= max_frames:
+        return np.arange(len(t))
+    bins = np.floor((t - t[0]) / (t[-1] - t[0]) * (max_frames - 1e-9)).astype(int)
+    return np.flatnonzero(np.r_[True, np.diff(bins) > 0])
+
+
+def _subset(track: PoseTrack, index: NDArray[np.int_]) -> PoseTrack:
+    if len(index) == len(track.t):
+        return track
+    return PoseTrack(track.t[index], track.poses[index], track.pose_kind, track.keypoints, track.source)
+
+
+def _nearest(t_decided: Array, labels: Labels, t: Array) -> Labels:
+    """(N,) the label of the nearest decided frame in time, for every frame at times ``t``."""
+    if len(t_decided) == len(t):
+        return labels
+    after = np.clip(np.searchsorted(t_decided, t), 1, len(t_decided) - 1)
+    nearest = np.where(t - t_decided[after - 1] <= t_decided[after] - t, after - 1, after)
+    return labels[nearest]
 
 
 def _near_modes(labels: Labels, cell: int) -> np.ndarray:
