@@ -196,17 +196,7 @@ def test_selection_on_pooled_automatic_segmentation(data_dir, names, expected):
     assert [fit.type for fit in fit_task(demos).fits] == expected
 
 
-AUTO_MISSES = {
-    "plug_threading_2": "back-pivot contact held-out 7.4 mm > 3 mm",
-}
-
-
-@pytest.mark.parametrize(
-    ("name", "expected"),
-    [pytest.param(p.values[0], p.values[1], id=p.id,
-                  marks=[_xfail(AUTO_MISSES[p.id])] if p.id in AUTO_MISSES else [])
-     for p in SELECTION],
-)  # fmt: skip
+@pytest.mark.parametrize(("name", "expected"), [pytest.param(*p.values, id=p.id) for p in SELECTION])
 def test_selection_on_automatic_segmentation(data_dir, name, expected):
     result = fit_task([load_demo(data_dir / "demos" / f"{name}.csv")])
     assert [fit.type for fit in result.fits] == expected

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .constraints.base import chi2_quantile
-from .constraints.select import select_constraint
+from .constraints.select import CANDIDATES, select_constraint
 from .demonstration import Demonstration, load_demo
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .segmentation import ConstraintSegmenter, PoseTrack
@@ -83,7 +83,6 @@ class FileCandidates:
     costs: dict[int, float]  # count -> least cost, without the penalty
     labels: dict[int, NDArray[np.int_]]  # count -> (N,) labels
     unit: float  # the per-mode penalty at scale 1
-    tolerance: float  # [m] the model error the segmentation allowed
     _types: dict[int, tuple[str, ...]] = field(default_factory=dict)
 
     def count_at(self, scale: float) -> int:
@@ -104,12 +103,12 @@ class FileCandidates:
 
     def types(self, count: int) -> tuple[str, ...]:
         """The types of the ``count`` segmentation's modes, as ``fit_task`` gives them: free space
-        first, then what :func:`select_constraint` chooses (tolerating the segmentation's model
-        error)."""
+        first, then the constraint :func:`select_constraint` chooses for each contact."""
         if count not in self._types:
             kind, labels, keypoints = self.poses.pose_kind, self.labels[count], self.poses.reference
-            chosen = [select_constraint(self.poses.poses[labels == mode], pose_kind=kind,
-                                        keypoints=keypoints, tolerance=self.tolerance)[0].type
+            candidates = [name for name in CANDIDATES[kind] if name != "free"]
+            chosen = [select_constraint(self.poses.poses[labels == mode], candidates=candidates,
+                                        pose_kind=kind, keypoints=keypoints)[0].type
                       for mode in range(1, count)]  # fmt: skip
             self._types[count] = ("free", *chosen)
         return self._types[count]

@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .constraints import get_constraint
 from .constraints.fit import ConstraintFit, fit_constraint
-from .constraints.select import select_constraint
+from .constraints.select import CANDIDATES, select_constraint
 from .demonstration import Demonstration
 from .errors import FitError
 from .geometry import kabsch
@@ -143,15 +143,16 @@ def fit_task(
         frames, groups = _pooled_mode(results, index)
         if types is None and index == 0:  # free space, as the segmentation's model has it
             fit, score = fit_constraint("free", frames), {}
-        elif types is None:
+        elif types is None:  # a contact, as the segmentation found it: which constraint
             fit, score = select_constraint(
                 frames,
+                candidates=[name for name in CANDIDATES[pose_kind] if name != "free"],
                 pose_kind=pose_kind,
                 keypoints=poses[0].reference,
                 known=known.get(index),
                 groups=groups,
                 random_state=random_state,
-                tolerance=_tolerance(results, max_deviation),
+                tolerance=max_deviation,  # the error the tracking itself is trusted to
             )
         else:
             fit = fit_constraint(
@@ -191,13 +192,6 @@ def _check_moves(demo: Demonstration, max_deviation: float) -> None:
                f"of where they are, under the {max_deviation * 1e3:g} mm the tracking is trusted to "
                "(--max-deviation)")  # fmt: skip
         raise FitError(msg)
-
-
-def _tolerance(results: Sequence[DemoResult], max_deviation: float) -> float:
-    """[m] the model error the type selection tolerates: what the tracking is trusted to (the
-    rigidity gate), or as much as the segmentation found the contacts to scatter."""
-    found = [r.segmentation.tolerance for r in results if r.segmentation.tolerance is not None]
-    return max([max_deviation, *found])
 
 
 def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:

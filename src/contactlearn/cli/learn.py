@@ -140,9 +140,17 @@ def _close_call_warnings(name: str, chosen: str, scores: dict[str, float]) -> li
                 f"residual {_percent(ratio - 1)} over the bar): if the object is in contact here, force "
                 "the type with --constraints or loosen --max-deviation"
                 for other, ratio in close_calls(scores, chosen)]  # fmt: skip
-    return [f"mode {name}: {chosen} holds by a narrow margin (held-out residual "
-            f"{_percent(1 - ratio)} under the bar): if the object moves freely here, force free with "
-            "--constraints" for _, ratio in close_calls(scores, chosen)]  # fmt: skip
+    out = []
+    for _, ratio in close_calls(scores, chosen):
+        if ratio > 1.0:  # the best constraint of a contact the segmentation found, yet off the bar
+            out.append(f"mode {name}: {chosen} fits this contact best but misses the bar (held-out residual "
+                       f"{_percent(ratio - 1)} over it): the object scatters about it here (a slack "
+                       "cable, tracking); check the fit, or force the types with --constraints")  # fmt: skip
+        else:
+            out.append(f"mode {name}: {chosen} holds by a narrow margin (held-out residual "
+                       f"{_percent(1 - ratio)} under the bar): if the object moves freely here, force free "
+                       "with --constraints")  # fmt: skip
+    return out
 
 
 def _percent(share: float) -> str:

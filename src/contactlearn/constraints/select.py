@@ -125,7 +125,8 @@ def close_calls(scores: Mapping[str, float], chosen: str) -> list[tuple[str, flo
     The ratio is the held-out residual over the largest a holding type may have (the bar).
     With ``free`` chosen: the constrained types that missed the bar by less than ``CLOSE_CALL``
     (a contact the data nearly confirm); otherwise the chosen type, if it passed by less than
-    that (free motion that may merely line up with the constraint).
+    that (free motion that may merely line up with the constraint), or if it missed the bar
+    (the best of the constrained candidates when ``free`` was not one, ratio > 1).
     """
     if chosen == "free":
         return [(name, score / HOLD_SCORE) for name, score in scores.items()

@@ -283,11 +283,11 @@ class _Result:
 
 
 def _model_error(results: dict[int, _Result]) -> float:
-    """[m] the median, over the constrained modes of every plausible count, of their robust rms
-    distances from their constraints: how far contacts scatter about their geometry in these
-    demonstrations (0 if no count has a contact)."""
-    errors = [e for r in results.values() if np.isfinite(r.score) for e in r.errors]
-    return float(np.median(errors)) if errors else 0.0
+    """[m] how far contacts scatter about their geometry in these demonstrations: the median of
+    the constrained modes' robust rms distances from their constraints, for the plausible count
+    that explains them best (0 if no count has a contact)."""
+    medians = [float(np.median(r.errors)) for r in results.values() if np.isfinite(r.score) and r.errors]
+    return min(medians, default=0.0)
 
 
 def _robust_rms(fit: ModeFit, in_mode: list[np.ndarray]) -> float:
