@@ -142,6 +142,12 @@ CASES = {
     "never moves (segment)": (lambda p: _still(p, "segment"), r"still.csv: the object never moves"),
     "x1e12": (lambda p: _fit_demo(p, scale=1e12), r"demo.csv: field 'keypoints': .* not plausibly metres"),
     "millimetres": (lambda p: _fit_demo(p, scale=1e3), r"median 691 m from the origin, .* not plausibly"),
+    # found by the fuzzing
+    "lift npz scalar t": (_lift_depth(t=np.array(1.0)), r"kp.npz: field 't': expected shape \(N,\) with N"),
+    "model type a list": (lambda p: _replay(p, model=_model(p / "m.json", _type_list)),
+                          r"'modes\[1\].constraint.type': expected one of"),
+    "npz not a zip": (lambda p: ["fit", str(_write_bytes(p / "d.npz", b"PK\x03\x04 no")), "-o", str(p / "m.json")],
+                      r"d.npz: cannot read NPZ demonstration \(File is not a zip file\)"),
     "lift reflection": (_lift_depth(T_tcp_in_base=np.diag([1.0, 1.0, -1.0, 1.0])),
                         r"kp.npz: field 'T_tcp_in_base': expected a rotation block"),
 }  # fmt: skip
@@ -155,6 +161,15 @@ def _write(path: Path, text: str) -> Path:
 def _with_camera(argv: list[str], tmp: Path, text: str) -> list[str]:
     (tmp / "camera.json").write_text(text)
     return argv
+
+
+def _type_list(data):
+    data["modes"][1]["constraint"]["type"] = ["radius"]
+
+
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
 
 
 def _set_radius(value):

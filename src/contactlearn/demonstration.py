@@ -208,8 +208,9 @@ class ImageKeypoints:
             raise DemoFormatError(msg)
         labels = arrays.get("labels")
         t = _real(path, "t", arrays["t"])
-        camera_poses = _per_frame(path, "T_camera_in_base", arrays.get("T_camera_in_base"), len(t))
-        tcp_poses = _per_frame(path, "T_tcp_in_base", arrays.get("T_tcp_in_base"), len(t))
+        n = len(t) if t.ndim == 1 else 0  # a t of another shape is said by the validation
+        camera_poses = _per_frame(path, "T_camera_in_base", arrays.get("T_camera_in_base"), n)
+        tcp_poses = _per_frame(path, "T_tcp_in_base", arrays.get("T_tcp_in_base"), n)
         return cls(
             t,
             _real(path, "pixels", arrays["pixels"], finite=False),
@@ -339,8 +340,8 @@ def load_demo(path: str | os.PathLike[str], *, max_speed: float = MAX_SPEED) -> 
 
 
 def _read_npz(path: Path, *, required: tuple[str, ...], allowed: set[str]) -> dict[str, NDArray]:
-    try:
-        with np.load(path, allow_pickle=False) as data:
+    try:  # opened here, so that it is closed when np.load fails (it leaves its own file open)
+        with path.open("rb") as file, np.load(file, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
     except (OSError, ValueError, zipfile.BadZipFile) as error:
         msg = f"{path}: cannot read NPZ demonstration ({error})"

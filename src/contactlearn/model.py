@@ -227,7 +227,7 @@ def _mode_from_dict(data: Any, reader: _Reader, where: str) -> Mode:
         reader.fail(f"{where}.name", "expected a non-empty string")
     constraint = reader.mapping(data, "constraint", where=where)
     kind = constraint.get("type")
-    if kind not in CONSTRAINT_TYPES:
+    if not isinstance(kind, str) or kind not in CONSTRAINT_TYPES:
         known = ", ".join(CONSTRAINT_TYPES)
         reader.fail(f"{where}.constraint.type", f"expected one of {known}, got {kind!r}")
     cls = CONSTRAINT_TYPES[kind]
