@@ -146,7 +146,7 @@ CASES = {
     "lift npz scalar t": (_lift_depth(t=np.array(1.0)), r"kp.npz: field 't': expected shape \(N,\) with N"),
     "model type a list": (lambda p: _replay(p, model=_model(p / "m.json", _type_list)),
                           r"'modes\[1\].constraint.type': expected one of"),
-    "npz not a zip": (lambda p: ["fit", str(_write_bytes(p / "d.npz", b"PK\x03\x04 no")), "-o", str(p / "m.json")],
+    "npz not a zip": (lambda p: ["fit", str(_write_bytes(p / "d.npz", b"PK\x03\x04")), "-o", str(p / "m")],
                       r"d.npz: cannot read NPZ demonstration \(File is not a zip file\)"),
     "lift reflection": (_lift_depth(T_tcp_in_base=np.diag([1.0, 1.0, -1.0, 1.0])),
                         r"kp.npz: field 'T_tcp_in_base': expected a rotation block"),
