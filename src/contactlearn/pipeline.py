@@ -141,7 +141,9 @@ def fit_task(
     fits, scores = [], []
     for index in range(count):
         frames, groups = _pooled_mode(results, index)
-        if types is None:
+        if types is None and index == 0:  # free space, as the segmentation's model has it
+            fit, score = fit_constraint("free", frames), {}
+        elif types is None:
             fit, score = select_constraint(
                 frames,
                 pose_kind=pose_kind,
@@ -149,7 +151,7 @@ def fit_task(
                 known=known.get(index),
                 groups=groups,
                 random_state=random_state,
-                tolerance=max_deviation,  # the error the tracking itself is trusted to
+                tolerance=_tolerance(results, max_deviation),
             )
         else:
             fit = fit_constraint(
@@ -189,6 +191,13 @@ def _check_moves(demo: Demonstration, max_deviation: float) -> None:
                f"of where they are, under the {max_deviation * 1e3:g} mm the tracking is trusted to "
                "(--max-deviation)")  # fmt: skip
         raise FitError(msg)
+
+
+def _tolerance(results: Sequence[DemoResult], max_deviation: float) -> float:
+    """[m] the model error the type selection tolerates: what the tracking is trusted to (the
+    rigidity gate), or as much as the segmentation found the contacts to scatter."""
+    found = [r.segmentation.tolerance for r in results if r.segmentation.tolerance is not None]
+    return max([max_deviation, *found])
 
 
 def _mode_count(modes: int | str, types: list[str] | None) -> int | Literal["auto"]:
@@ -277,6 +286,11 @@ def _segmentation_from_labels(demo: Demonstration, kp: KeypointPoses) -> Segment
 
 def _check_known(known: dict[int, Mapping[str, ArrayLike]], count: int, types: list[str] | None) -> None:
     for index, params in known.items():
+        if index == 0 and types is None and params:
+            name = next(iter(params))
+            msg = (f"--known 0.{name}: mode 0 is free space (a demonstration starts in free motion); "
+                   "give its type with --constraints to hold one of its parameters")  # fmt: skip
+            raise FitError(msg)
         if not 0 <= index < count:
             name = next(iter(params), "?")
             msg = f"--known {index}.{name}: mode {index} does not exist (modes 0..{count - 1})"
