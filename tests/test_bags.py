@@ -38,14 +38,22 @@ class BagContent:
     tf: list[tuple[int, list[tuple[int, str, str, np.ndarray]]]] = field(default_factory=list)
     tf_static: list[tuple[int, list[tuple[int, str, str, np.ndarray]]]] = field(default_factory=list)
     wrench_topic: str = "/wrench"
+    #: More messages: (receive time, topic, message type, message built with the bag's store).
+    extra: list[tuple[int, str, str, object]] = field(default_factory=list)
+
+
+def bag_store(kind: str):
+    """The type store the bags of ``kind`` are written with."""
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
+    if TF not in store.types:  # the ROS 1 store lacks tf2_msgs
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF))
+    return store
 
 
 def write_bag(path: Path, kind: str, content: BagContent) -> Path:
     """Write ``content`` as a ROS 1 bag (``kind='ros1'``) or a ROS 2 bag (sqlite3 or mcap)."""
     ros1 = kind == "ros1"
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    if TF not in store.types:  # the ROS 1 store lacks tf2_msgs
-        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF))
+    store = bag_store(kind)
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
     if ros1:
         path = path.with_suffix(".bag")
@@ -59,6 +67,7 @@ def write_bag(path: Path, kind: str, content: BagContent) -> Path:
     ]
     rows += [(log, "/tf", TF, _tf_msg(store, trs)) for log, trs in content.tf]
     rows += [(log, "/tf_static", TF, _tf_msg(store, trs)) for log, trs in content.tf_static]
+    rows += content.extra
     with writer:
         conns: dict[str, object] = {}
         for log, topic, msgtype, msg in sorted(rows, key=lambda row: row[0]):

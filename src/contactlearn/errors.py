@@ -33,3 +33,11 @@ class OutputError(ContactLearnError):
 
 class CalibrationError(ContactLearnError):
     """Camera calibration cannot proceed: a bad board spec, no board found, mismatched inputs."""
+
+
+class ImageFormatError(ContactLearnError):
+    """An image, an image folder or an image topic is not what was expected (encoding, size)."""
+
+
+class DetectorFormatError(ContactLearnError):
+    """A keypoint-detector file (weights or settings) is of another format or version."""

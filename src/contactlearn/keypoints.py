@@ -101,7 +101,7 @@ def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius
         A frame is dropped when a keypoint has no depth, NaN pixels or lies off the image.
     """
     src = image.source
-    T = _camera_poses(image, camera)
+    T = camera_poses(image, camera)
     depth = image.depth
     if depth is None:
         depth = depth_at(image.depth_images, image.pixels, radius=depth_radius)
@@ -118,8 +118,12 @@ def lift_keypoints(image: ImageKeypoints, camera: PinholeCamera, *, depth_radius
     return LiftedKeypoints(demo, kept, in_camera[..., 2])  # the depth used: NaN where none
 
 
-def _camera_poses(image: ImageKeypoints, camera: PinholeCamera) -> NDArray[np.float64]:
-    """(N, 4, 4) optical frame in base [m], from exactly one of the three sources."""
+def camera_poses(image: ImageKeypoints, camera: PinholeCamera) -> NDArray[np.float64]:
+    """(N, 4, 4) optical frame in base [m], from exactly one of the three sources.
+
+    ``image`` is anything with ``source``, ``n_frames``, ``T_camera_in_base`` and ``T_tcp_in_base``
+    (:class:`ImageKeypoints`, or a :class:`~contactlearn.vision.recordings.RGBDRecording`).
+    """
     src = image.source
     sources = {}
     if camera.T_camera_in_base is not None:
