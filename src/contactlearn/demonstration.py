@@ -191,7 +191,7 @@ class ImageKeypoints:
         path = Path(path)
         arrays = _read_npz(path, required=("t", "pixels"),
                            allowed={"t", "pixels", "depth", "depth_images", "depth_scale", "labels",
-                                    "T_camera_in_base", "T_tcp_in_base"})  # fmt: skip
+                                    "T_camera_in_base", "T_tcp_in_base", "confidence"})  # fmt: skip
         if ("depth" in arrays) == ("depth_images" in arrays):
             msg = f"{path}: expected exactly one of 'depth' (N, K) or 'depth_images' (N, H, W)"
             raise DemoFormatError(msg)

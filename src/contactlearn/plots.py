@@ -94,7 +94,9 @@ def plot_lift(path: str | os.PathLike[str], image: Any, lifted: Any, camera: Any
     flat.set(xlabel="u [px]", ylabel="v [px]",
              title=f"image: {lifted.n_dropped} of {image.n_frames} frames dropped (x)")  # fmt: skip
     flat.legend(loc="upper right", fontsize=8)
-    T = image.T_camera_in_base[0] if image.T_camera_in_base is not None else camera.T_camera_in_base
+    from .keypoints import camera_poses
+
+    T = camera_poses(image, camera)[0]
     reach = np.linalg.norm(keypoints[0, 0] - T[:3, 3])  # the optical axis is drawn to 30 % of it
     space.plot(*T[:3, 3], "k^", ms=8, label="camera")
     space.plot(*np.stack([T[:3, 3], T[:3, 3] + 0.3 * reach * T[:3, 2]]).T, "k-", lw=1)
@@ -557,3 +559,110 @@ def _save(fig, path: str | os.PathLike[str]) -> Path:
     _save_figure(fig, path)
     _pyplot().close(fig)
     return path
+
+
+# --- vision ----------------------------------------------------------------------------------
+
+
+def _image_grid(n: int, *, width: float = 3.2) -> tuple[Any, Any]:
+    import numpy as np
+
+    plt = _pyplot()
+    cols = min(n, 4)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols, 0.8 * width * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    return fig, axes.ravel()
+
+
+def plot_labels(path: str | os.PathLike[str], data: Any, *, marked: list[int] = (), count: int = 8) -> Path:
+    """Labels projected into training views: filled where visible, x where hidden.
+
+    Parameters
+    ----------
+    path : image file (PNG)
+    data : contactlearn.vision.labels.TrainingSet
+    marked : the views marked by hand (shown first)
+    count : views shown
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    rest = [i for i in np.linspace(0, data.n_views - 1, count).astype(int) if i not in marked]
+    views = [*marked, *rest][:count]
+    fig, axes = _image_grid(len(views))
+    for ax, view in zip(axes, views, strict=False):
+        ax.imshow(data.images[view])
+        for k in range(data.n_keypoints):
+            colour = plt.get_cmap("tab10")(k % 10)
+            u, v = data.pixels[view, k]
+            shown = data.visible[view, k]
+            ax.plot(u, v, "o" if shown else "x", ms=7, mfc=colour if shown else "none", mec="white", mew=1.0,
+                    color=colour)  # fmt: skip
+        ax.set_title(("marked " if view in marked else "") + f"view {view}", fontsize=9)
+    fig.tight_layout()
+    _save_figure(fig, Path(path))
+    return Path(path)
+
+
+def plot_training_loss(path: str | os.PathLike[str], loss: Any, metrics: dict[str, Any]) -> Path:
+    """The training loss per step (and its running mean), with the held-out pixel error.
+
+    Parameters
+    ----------
+    path : image file (PNG)
+    loss : (S,) loss per step
+    metrics : the detector's metrics (``held_out_error_px_median``, ``train_seconds``)
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    loss = np.asarray(loss)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    steps = np.arange(1, len(loss) + 1)
+    ax.semilogy(steps, loss, color="0.75", lw=0.8, label="per step")
+    window = max(len(loss) // 50, 1)
+    ax.semilogy(steps[window - 1 :], np.convolve(loss, np.ones(window) / window, mode="valid"), color="C0",
+                label=f"mean of {window}")  # fmt: skip
+    median = metrics.get("held_out_error_px_median")
+    held = "" if median is None else f"; held-out views: median error {median:.2f} px"
+    ax.set(xlabel="step", ylabel="weighted cross entropy",
+           title=f"training, {metrics.get('train_seconds', float('nan')):.0f} s{held}")  # fmt: skip
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save_figure(fig, Path(path))
+    return Path(path)
+
+
+def plot_detections(
+    path: str | os.PathLike[str], images: Any, pixels: Any, truth: Any = None, *, times: Any = None
+) -> Path:
+    """Detected keypoints (+) on images, and the true ones (o) when known.
+
+    Parameters
+    ----------
+    path : image file (PNG)
+    images : (N, H, W, 3) uint8
+    pixels : (N, K, 2) [px] detections (NaN: missed)
+    truth : (N, K, 2) [px] or None
+    times : (N,) [s] shown in the titles, or None
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    fig, axes = _image_grid(len(images))
+    for i, ax in enumerate(axes[: len(images)]):
+        ax.imshow(images[i])
+        for k in range(pixels.shape[1]):
+            colour = plt.get_cmap("tab10")(k % 10)
+            if truth is not None:
+                ax.plot(*truth[i, k], "o", ms=9, mfc="none", mec=colour, mew=1.2)
+            ax.plot(*pixels[i, k], "+", ms=9, color="white", mew=2.5)
+            ax.plot(*pixels[i, k], "+", ms=9, color=colour, mew=1.2)
+        missed = int(np.count_nonzero(~np.all(np.isfinite(pixels[i]), axis=-1)))
+        title = f"t = {times[i]:.1f} s" if times is not None else f"frame {i}"
+        ax.set_title(title + (f", {missed} missed" if missed else ""), fontsize=9)
+    fig.tight_layout()
+    _save_figure(fig, Path(path))
+    return Path(path)

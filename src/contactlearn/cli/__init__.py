@@ -17,14 +17,26 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ContactLearnError
 from ..fileio import output_transaction
-from . import bench, calibrate, demo, learn, lift, replay
+from . import bench, calibrate, camera, demo, detect, label, learn, lift, replay, train_keypoints
 from ._common import HelpFormatter, error, say, speaking
 
 #: Kept out of the module docstring, which ``python -OO`` strips.
 DESCRIPTION = "Teach a robot contact-rich tasks from vision-only demonstrations."
 
 #: The subcommands, in the order ``--help`` lists them.
-COMMANDS = (lift.add, learn.add_fit, learn.add_segment, replay.add, calibrate.add, demo.add, bench.add)
+COMMANDS = (
+    lift.add,
+    learn.add_fit,
+    learn.add_segment,
+    replay.add,
+    calibrate.add,
+    camera.add,
+    label.add,
+    train_keypoints.add,
+    detect.add,
+    demo.add,
+    bench.add,
+)
 
 
 def _add_verbosity(p: argparse.ArgumentParser, *, default: object) -> None:

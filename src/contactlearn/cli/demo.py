@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..fileio import check_output_folder
-from ._common import count, progress, result
+from ._common import count, positive_count, progress, result, say
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -32,6 +32,26 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="observe the demonstration through a simulated RGB-D camera (pixels and "
         "depth, lifted to 3-D) instead of adding noise to 3-D keypoints",
     )
+    p.add_argument(
+        "--camera",
+        choices=["rgbd"],
+        help="rgbd: render the demonstration in colour and depth, train a keypoint detector on "
+        "views the robot collects, detect and lift the keypoints (the [vision] extra; minutes)",
+    )
+    p.add_argument(
+        "--train-steps",
+        type=positive_count,
+        default=None,
+        metavar="N",
+        help="with --camera rgbd: the detector's training steps (default: the training's default)",
+    )
+    p.add_argument(
+        "--views",
+        type=positive_count,
+        default=None,
+        metavar="N",
+        help="with --camera rgbd: training views the robot collects (default: 240)",
+    )
     p.set_defaults(run=_run_demo)
 
 
@@ -51,7 +71,11 @@ def _run_demo(args: argparse.Namespace) -> None:
     import_mujoco()  # a missing [sim] extra is said before the progress bar starts
     out = check_output_folder(args.output, flag="-o")
     start = time.perf_counter()
-    observe = keypoint_observer(CameraSettings(view=workspace_view) if args.pinhole else None)
+    observe = (
+        _observer(args)
+        if args.camera == "rgbd"
+        else keypoint_observer(CameraSettings(view=workspace_view) if args.pinhole else None)
+    )
     with progress(
         total=round(progress_total(quick=args.quick) * TIMESTEP),
         unit="sim s",
@@ -76,6 +100,28 @@ def _run_demo(args: argparse.Namespace) -> None:
     result(_demo_summary(document))
 
 
+def _observer(args: argparse.Namespace):
+    """The rendered RGB-D camera with a trained detector (issue: the vision front end)."""
+    from dataclasses import replace
+
+    from ..errors import ContactLearnError
+    from ..sim.rgbd_observer import RGBDSettings, rgbd_observer
+    from ..vision.detector import import_torch
+    from ..vision.train import TrainSettings
+
+    if args.pinhole:
+        msg = "--camera rgbd and --pinhole: choose one way to observe the demonstration"
+        raise ContactLearnError(msg)
+    import_torch("demo --camera rgbd")
+    train = TrainSettings(seed=args.seed)
+    if args.train_steps is not None:
+        train = replace(train, steps=args.train_steps)
+    settings = RGBDSettings(train=train, on_progress=say)
+    if args.views is not None:
+        settings = replace(settings, views=args.views)
+    return rgbd_observer(settings)
+
+
 def _demo_summary(document: dict) -> str:
     keys = (
         "detection_accuracy",
@@ -84,6 +130,9 @@ def _demo_summary(document: dict) -> str:
         "pivot_error_cm",
         "plane_normal_error_deg",
         "max_force_n",
+        "keypoint_error_px_median",
+        "keypoint_error_mm_median",
+        "frames_dropped_fraction",
     )
     parts = [
         f"{k}={document[k]:.3g}" if isinstance(document[k], float) else f"{k}={document[k]}"

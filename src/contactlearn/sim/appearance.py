@@ -170,11 +170,11 @@ def hand_pose(
 ) -> np.ndarray:
     """(4, 4) base [m] the demonstrator's hand holding the object at time ``t`` [s].
 
-    Cable: the fingers hold the plug's housing above the marker, the forearm reaching out
-    horizontally, swinging slowly about the vertical (+-115 deg over 9 s), so that it passes in
-    front of the plug now and then. Rake: the hand holds the handle near its end, the forearm
-    leaving to the side and up (between 17 and 120 deg from the handle over 7 s), so that it
-    comes between the camera and the handle now and then.
+    Cable: the fingers hold the plug's housing 5 cm above the marker, the palm upright, the
+    forearm reaching out horizontally, swinging slowly about the vertical (+-115 deg over 9 s),
+    so that it passes in front of the plug now and then. Rake: the hand holds the handle near
+    its end, the forearm leaving to the side (63-120 deg from the handle, 6-34 deg up), so that
+    the hand hides the handle's keypoint now and then.
 
     Parameters
     ----------
@@ -185,22 +185,19 @@ def hand_pose(
     T = np.asarray(T_object_in_base, dtype=float)
     up = np.array([0.0, 0.0, 1.0])
     if isinstance(params, CableSceneParams):
-        grip = T[:3, :3] @ [0.0, 0.0, -0.035] + T[:3, 3]  # on the housing, 3.5 cm above the plug
+        grip = T[:3, :3] @ [0.0, 0.0, -0.05] + T[:3, 3]  # on the housing, 5 cm above the plug
         azimuth = 2.0 * np.sin(2 * np.pi * t / 9.0)
         outward = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-        palm = grip + 0.045 * outward
+        palm, back = grip + 0.04 * outward, np.cross(up, outward)  # the palm upright
     else:
-        end = T[:3, :3] @ (0.9 * params.handle_end_in_object) + T[:3, 3]
+        end = T[:3, :3] @ (0.95 * params.handle_end_in_object) + T[:3, 3]
         along = T[:3, :3] @ params.handle_end_in_object
-        swing = 1.2 + 0.9 * np.sin(2 * np.pi * t / 7.0)
-        lift = 0.15 + 0.15 * np.sin(2 * np.pi * t / 5.0)
-        c, s = np.cos(swing), np.sin(swing)
-        outward = np.array([c * along[0] - s * along[1], s * along[0] + c * along[1], along[2]])
-        outward = outward / np.linalg.norm(outward) + [0.0, 0.0, lift]
-        outward /= np.linalg.norm(outward)
-        palm = end + 0.02 * up
+        heading = np.arctan2(along[1], along[0]) + 1.6 + 0.5 * np.sin(2 * np.pi * t / 7.0)
+        rise = 0.35 + 0.25 * np.sin(2 * np.pi * t / 5.0)  # the forearm rises 6-34 deg
+        outward = np.array([np.cos(rise) * np.cos(heading), np.cos(rise) * np.sin(heading), np.sin(rise)])
+        palm, back = end + 0.02 * up, up
     x = -outward
-    z = up - (up @ x) * x
+    z = back - (back @ x) * x
     z /= np.linalg.norm(z)
     pose = np.eye(4)
     pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
