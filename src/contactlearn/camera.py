@@ -297,7 +297,9 @@ def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0
     return T
 
 
-def depth_at(depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2) -> Array:
+def depth_at(
+    depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2, max_spread: float | None = None
+) -> Array:
     """Depth of keypoints read from depth images: the median of the valid depths in a window.
 
     The window of ``(2 radius + 1)²`` pixels around each keypoint's nearest pixel ignores holes
@@ -308,6 +310,9 @@ def depth_at(depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2) -> 
     depth_images : (N, H, W) [m], aligned to the image the pixels come from
     pixels : (N, K, 2) [px]
     radius : int [px], >= 0
+    max_spread : [m] or None
+        A window whose valid depths span more than this straddles an edge (an object in front
+        of the keypoint, say) and gives NaN: its median would be neither surface.
 
     Returns
     -------
@@ -331,4 +336,7 @@ def depth_at(depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2) -> 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN, as documented
         depth = np.nanmedian(window, axis=-1)
+        if max_spread is not None:
+            spread = np.nanmax(window, axis=-1) - np.nanmin(window, axis=-1)
+            depth = np.where(spread <= max_spread, depth, np.nan)
     return np.where(on_image, depth, np.nan)

@@ -32,6 +32,10 @@ def add(sub: argparse._SubParsersAction) -> None:
         metavar="MM",
         help="keypoints at the centres of spherical markers this large",
     )
+    p.add_argument(
+        "--max-depth-spread", type=number, default=None, metavar="MM",
+        help="no depth where the 5 x 5 window's depths span more than this (an edge in front)",
+    )  # fmt: skip
     p.add_argument("--batch-size", type=positive_count, default=16, help="images per forward pass")
     p.add_argument(
         "--plot", metavar="FILE", help="draw the detections on a few frames (a folder gets detections.png)"

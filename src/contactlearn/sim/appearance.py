@@ -139,7 +139,7 @@ class Appearance:
             hidden += ("plug",)
             markers += (
                 f'<geom name="plug_housing" type="cylinder" fromto="0 0 {-0.8 * self.marker_radius:.9g} '
-                f'0 0 -0.06" size="{0.45 * self.marker_radius:.9g}" rgba=".1 .1 .1 1" {NO_COLLISION} '
+                f'0 0 -0.11" size="{0.45 * self.marker_radius:.9g}" rgba=".1 .1 .1 1" {NO_COLLISION} '
                 'mass="0"/>'
             )
         visual = (
@@ -170,11 +170,11 @@ def hand_pose(
 ) -> np.ndarray:
     """(4, 4) base [m] the demonstrator's hand holding the object at time ``t`` [s].
 
-    Cable: the fingers hold the plug's housing 5 cm above the marker, the palm upright, the
+    Cable: the fingers hold the plug's housing 9 cm above the marker, the palm upright, the
     forearm reaching out horizontally, swinging slowly about the vertical (+-115 deg over 9 s),
-    so that it passes in front of the plug now and then. Rake: the hand holds the handle near
-    its end, the forearm leaving to the side (63-120 deg from the handle, 6-34 deg up), so that
-    the hand hides the handle's keypoint now and then.
+    so that it passes in front of the plug now and then. Rake: the hand holds the handle at its
+    end, the fingers across it, the forearm leaving to the side (67-113 deg from the handle,
+    3-26 deg up), so that it passes in front of the handle's keypoint now and then.
 
     Parameters
     ----------
@@ -185,17 +185,17 @@ def hand_pose(
     T = np.asarray(T_object_in_base, dtype=float)
     up = np.array([0.0, 0.0, 1.0])
     if isinstance(params, CableSceneParams):
-        grip = T[:3, :3] @ [0.0, 0.0, -0.05] + T[:3, 3]  # on the housing, 5 cm above the plug
+        grip = T[:3, :3] @ [0.0, 0.0, -0.09] + T[:3, 3]  # on the housing, 9 cm above the plug
         azimuth = 2.0 * np.sin(2 * np.pi * t / 9.0)
         outward = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
         palm, back = grip + 0.04 * outward, np.cross(up, outward)  # the palm upright
     else:
         end = T[:3, :3] @ (0.95 * params.handle_end_in_object) + T[:3, 3]
         along = T[:3, :3] @ params.handle_end_in_object
-        heading = np.arctan2(along[1], along[0]) + 1.6 + 0.5 * np.sin(2 * np.pi * t / 7.0)
-        rise = 0.35 + 0.25 * np.sin(2 * np.pi * t / 5.0)  # the forearm rises 6-34 deg
+        heading = np.arctan2(along[1], along[0]) - np.pi / 2 + 0.4 * np.sin(2 * np.pi * t / 7.0)
+        rise = 0.25 + 0.2 * np.sin(2 * np.pi * t / 5.0)  # the forearm rises 3-26 deg
         outward = np.array([np.cos(rise) * np.cos(heading), np.cos(rise) * np.sin(heading), np.sin(rise)])
-        palm, back = end + 0.02 * up, up
+        palm, back = end + 0.03 * outward + 0.02 * up, up  # fingers wrapped across the handle
     x = -outward
     z = back - (back @ x) * x
     z /= np.linalg.norm(z)

@@ -62,6 +62,11 @@ class RGBDSettings:
     colour_noise : standard deviation of the sensor noise per colour channel [0..255 levels]
     mark_noise : [px] standard deviation of the marked pixels per axis
     marker_radius : [m] of the keypoint markers
+    depth_radius : [px] a detection's depth is the median of a ``2 r + 1`` square window: 1,
+        so that the window stays on the marker (4-7 px in radius at 0.5-1 m) even 1-2 px off
+    max_depth_spread : [m] a detection whose depth window spans more than this lies on an
+        edge (the hand in front, partly) and has no depth: 1 cm, well above a marker's own
+        relief in the window (< 1 mm) and the spread of the depth noise (< 5 mm at 1 m)
     train : the detector's training settings (``contactlearn.vision.train.TrainSettings``;
         None: its defaults)
     """
@@ -75,6 +80,8 @@ class RGBDSettings:
     colour_noise: float = 2.0
     mark_noise: float = 1.0
     marker_radius: float = 0.012
+    depth_radius: int = 1
+    max_depth_spread: float = 0.01
     train: Any = None
     on_progress: Callable[[str], None] | None = field(default=None, compare=False)
 
@@ -105,8 +112,6 @@ class _Frames:
 
 
 def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
-    from ..vision.labels import label_views
-    from ..vision.recordings import RGBDRecording
     from ..vision.train import TrainSettings, train_detector
 
     say = s.on_progress or (lambda text: None)
@@ -114,13 +119,9 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     camera = s.camera(T_camera_in_tcp=T_CAMERA_IN_TCP)
     with RGBDRenderer(env, appearance=Appearance.sample(seed, marker_radius=s.marker_radius)) as renderer:
         say(f"collecting {s.views} training views")
-        views = _collect(env, renderer, camera, s, rng)
+        data, marks = collect_training_set(env, renderer, camera, s, rng)
         say("rendering the demonstration")
         demo, view = _render_demonstration(env, renderer, camera, seed, s, rng)
-    recording = RGBDRecording(np.arange(s.views) * 0.5, views.rgb, views.depth, camera,
-                              T_tcp_in_base=views.T_tcp_in_base, source="simulated wrist camera")  # fmt: skip
-    marks = _mark(env, camera, views, s, rng)
-    data = label_views(recording, camera, marks, marker_radius=s.marker_radius)
     say(f"training the detector on {data.n_views} views")
     training = train_detector(data, settings=s.train or TrainSettings(seed=seed))
     say(f"detecting the keypoints in {len(demo.t)} frames")
@@ -138,7 +139,7 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
         T_object_in_base=demo.frames.T_object_in_base[kept],
         n_dropped=lifted.n_dropped,
         image=image,
-        view=view,
+        view=camera,  # the wrist camera: image.T_tcp_in_base places it
     )
     artefacts = {"training": training, "data": data, "marks": marks, "demo": demo, "pixels": pixels,
                  "confidence": confidence, "truth": truth, "visible": visible, "camera": camera}  # fmt: skip
@@ -149,6 +150,18 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
         save=lambda out: _save(out, artefacts, image),
         figures=lambda out: _figures(out, artefacts),
     )
+
+
+def collect_training_set(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng):
+    """The robot's collection views, one of them marked, labelled: (training set, marks)."""
+    from ..vision.labels import label_views
+    from ..vision.recordings import RGBDRecording
+
+    views = _collect(env, renderer, camera, s, rng)
+    recording = RGBDRecording(np.arange(s.views) * 0.5, views.rgb, views.depth, camera,
+                              T_tcp_in_base=views.T_tcp_in_base, source="simulated wrist camera")  # fmt: skip
+    marks = _mark(env, camera, views, s, rng)
+    return label_views(recording, camera, marks, marker_radius=s.marker_radius), marks
 
 
 def _collect(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng) -> _Frames:
@@ -199,16 +212,17 @@ def _mark(env: SimEnv, camera: PinholeCamera, views: _Frames, s: RGBDSettings, r
 
 def _truth(env: SimEnv, camera: PinholeCamera, frames: _Frames, radius: float):
     """True pixels (N, K, 2) of the keypoints and whether each is seen: on the image, and the
-    clean depth there within 3 mm of the marker's front."""
+    clean depth about it (the median of 3 x 3 pixels, so a cable's thin strand in front does not
+    hide a marker) within half a marker radius of the marker's front."""
     poses = frames.T_tcp_in_base @ camera.T_camera_in_tcp
     points = transform_points(frames.T_object_in_base[:, None], env.keypoints_in_object[None])
     in_camera = transform_points(invert_pose(poses)[:, None], points)
     pixels, z = camera.project(in_camera)
     front = z - radius * in_camera[..., 2] / np.linalg.norm(in_camera, axis=-1)
     inside = camera.inside(pixels)
-    seen = depth_at(frames.clean_depth, np.where(inside[..., None], pixels, np.nan), radius=0)
+    seen = depth_at(frames.clean_depth, np.where(inside[..., None], pixels, np.nan), radius=1)
     with np.errstate(invalid="ignore"):
-        visible = inside & (np.abs(seen - front) < 0.003)
+        visible = inside & (np.abs(seen - front) < 0.5 * radius)
     return pixels, visible
 
 
@@ -252,7 +266,8 @@ def _lift(camera: PinholeCamera, demo: _Demonstration, pixels: NDArray, s: RGBDS
     """Detections + depth images -> what ``lift`` reads, and the lifted keypoints."""
     from ..vision.labels import detected_depth
 
-    depth = detected_depth(camera, pixels, demo.frames.depth, marker_radius=s.marker_radius)
+    depth = detected_depth(camera, pixels, demo.frames.depth, marker_radius=s.marker_radius,
+                           depth_radius=s.depth_radius, max_spread=s.max_depth_spread)  # fmt: skip
     image = ImageKeypoints(demo.t, pixels, depth, labels=demo.labels, T_tcp_in_base=demo.frames.T_tcp_in_base,
                            source="rendered demonstration")  # fmt: skip
     return image, lift_keypoints(image, camera)

@@ -50,7 +50,7 @@ class TrainSettings:
     threads : CPU threads for PyTorch (None: its default)
     """
 
-    steps: int = 1200
+    steps: int = 800
     batch_size: int = 16
     crop: int = 96
     learning_rate: float = 3e-3

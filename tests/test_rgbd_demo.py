@@ -1,0 +1,43 @@
+"""``demo --camera rgbd`` end to end, small: 160 x 120 images, 30 views, a short training and the
+quick closed loop (the full-size numbers are benchmarks/bench_vision.py's)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("torch")
+pytest.importorskip("cv2")
+
+from contactlearn.sim.demo_run import run_demo  # noqa: E402
+from contactlearn.sim.results import metrics_document  # noqa: E402
+from contactlearn.sim.rgbd_observer import RGBDSettings, rgbd_observer  # noqa: E402
+from contactlearn.vision.train import TrainSettings  # noqa: E402
+
+
+@pytest.mark.slow
+def test_a_small_rgbd_demo_detects_lifts_learns_and_runs(tmp_path):
+    settings = RGBDSettings(width=160, height=120, focal=153.75, views=30,
+                            train=TrainSettings(steps=100, crop=48, seed=2, threads=1))  # fmt: skip
+    try:
+        run = run_demo("cable", seed=2, quick=True, observe=rgbd_observer(settings))
+    except Exception as error:  # no offscreen OpenGL here
+        if "OpenGL" not in str(error) and "EGL" not in str(error):
+            raise
+        pytest.skip(f"no offscreen rendering here: {error}")
+    document = metrics_document(run)
+    for key in ("keypoint_error_px_median", "keypoint_error_px_p95", "keypoint_error_mm_median",
+                "frames_dropped_fraction", "train_seconds"):  # fmt: skip
+        assert key in document and np.isfinite(document[key])
+    # A short training at half the resolution still finds the plug to a few pixels.
+    assert document["keypoint_error_px_median"] < 3.0
+    assert document["frames_dropped_fraction"] < 0.6
+    assert document["observation"].startswith("rendered RGB-D camera")
+    files = run.observed.save(tmp_path)
+    assert json.loads((tmp_path / "detector.json").read_text())["input_size"] == [160, 120]
+    assert {"keypoints.npz", "camera.json", "detector.pt", "marks.json"} <= set(files)
+    captions = [caption for caption, _ in run.observed.figures(tmp_path)]
+    assert len(captions) == 3 and (tmp_path / "detections.png").is_file()
