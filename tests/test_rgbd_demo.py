@@ -1,4 +1,4 @@
-"""``demo --camera rgbd`` end to end, small: 160 x 120 images, 30 views, a short training and the
+"""``demo --camera rgbd`` end to end, small: 160 x 120 images, 40 views, a short training and the
 quick closed loop (the full-size numbers are benchmarks/bench_vision.py's)."""
 
 from __future__ import annotations
@@ -20,8 +20,10 @@ from contactlearn.vision.train import TrainSettings  # noqa: E402
 
 @pytest.mark.slow
 def test_a_small_rgbd_demo_detects_lifts_learns_and_runs(tmp_path):
-    settings = RGBDSettings(width=160, height=120, focal=153.75, views=30,
-                            train=TrainSettings(steps=100, crop=48, seed=2, threads=1))  # fmt: skip
+    # At half the resolution a marker is 2-3 px in radius: its depth is read at the detection's
+    # pixel alone (depth_radius 0) so that the window stays on it.
+    settings = RGBDSettings(width=160, height=120, focal=153.75, views=40, depth_radius=0,
+                            train=TrainSettings(steps=250, crop=48, seed=2, threads=1))  # fmt: skip
     try:
         run = run_demo("cable", seed=2, quick=True, observe=rgbd_observer(settings))
     except Exception as error:  # no offscreen OpenGL here

@@ -218,6 +218,8 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
         f"{run.demonstration.t[-1]:.1f} s, {run.recording.n_dropped} dropped",
         "model": ", ".join(f"{m.name} ({m.constraint_type})" for m in model.modes),
         "frames dropped by the rigid-fit gate": int(np.count_nonzero(~kept)),
+        "observation": run.observed.description,
+        **_observer_facts(run.observed.metrics),
     }
     return write_report(
         out / "report.html",
@@ -228,6 +230,23 @@ def write_demo_report(directory: str | os.PathLike[str], run: Any, *, files: Seq
         figures=figures,
         files=files,
     )
+
+
+#: The observer's numbers shown among the facts: key, label, format.
+OBSERVER_ROWS = (
+    ("keypoint_error_px_median", "keypoint error on unseen frames, median [px]", "{:.2f}"),
+    ("keypoint_error_px_p95", "keypoint error on unseen frames, 95th percentile [px]", "{:.2f}"),
+    ("keypoint_error_mm_median", "lifted keypoint error, median [mm]", "{:.1f}"),
+    ("frames_dropped_fraction", "frames dropped (a keypoint missed or without depth)", "{:.1%}"),
+    ("train_seconds", "detector training [s]", "{:.0f}"),
+    ("detection_frames_per_s", "detection [frames/s]", "{:.0f}"),
+)
+
+
+def _observer_facts(metrics: Any) -> dict[str, str]:
+    return {
+        label: fmt.format(metrics[key]) for key, label, fmt in OBSERVER_ROWS if metrics.get(key) is not None
+    }
 
 
 def _lifted(run: Any) -> Any:

@@ -56,6 +56,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_demo(args: argparse.Namespace) -> None:
+    import contextlib
     import json
     import time
 
@@ -76,20 +77,24 @@ def _run_demo(args: argparse.Namespace) -> None:
         if args.camera == "rgbd"
         else keypoint_observer(CameraSettings(view=workspace_view) if args.pinhole else None)
     )
-    with progress(
-        total=round(progress_total(quick=args.quick) * TIMESTEP),
-        unit="sim s",
-        desc=f"demo {args.task}",
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} simulated s at most "
-        "[{elapsed}<{remaining}, {rate_fmt}]",
-    ) as bar:
-        run = run_demo(
-            args.task,
-            seed=args.seed,
-            quick=args.quick,
-            observe=observe,
-            on_step=lambda steps: bar.update(steps * TIMESTEP),
-        )
+    with contextlib.ExitStack() as stack:
+        bar = None
+
+        def on_step(steps: int) -> None:  # the bar starts with the closed loop, after the observer
+            nonlocal bar
+            if bar is None:
+                bar = stack.enter_context(
+                    progress(
+                        total=round(progress_total(quick=args.quick) * TIMESTEP),
+                        unit="sim s",
+                        desc=f"demo {args.task}",
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} simulated s at "
+                        "most [{elapsed}<{remaining}, {rate_fmt}]",
+                    )
+                )
+            bar.update(steps * TIMESTEP)
+
+        run = run_demo(args.task, seed=args.seed, quick=args.quick, observe=observe, on_step=on_step)
     observed_files = run.observed.save(out) if run.observed.save is not None else []
     write_demo_csv(out / "demo.csv", run.recording)
     run.model.save(out / "model.json")
