@@ -15,7 +15,7 @@ from contactlearn.constraints.select import select_constraint
 from contactlearn.demonstration import load_demo
 from contactlearn.geometry import transform_points
 from contactlearn.keypoints import poses_from_keypoints
-from contactlearn.pipeline import learn_task
+from contactlearn.pipeline import fit_task
 
 BACK_PIVOT = np.array([-0.31187662, -0.36479221, -0.03707742])
 PLUG = ["plug_1", "plug_2", "plug_3"]
@@ -172,12 +172,7 @@ def test_selection_on_stored_labels(data_dir, name, expected):
 POOLED_SELECTION = [
     pytest.param(PLUG, ["free", "radius"], id="plug_1-3"),
     pytest.param(PLUG_LESS, ["free", "radius"], id="plug_less_1-3"),
-    pytest.param(
-        THREADING,
-        ["free", "radius", "radius"],
-        id="plug_threading_1-2",
-        marks=_xfail("pooled front-pivot contact held-out 3.2 mm > 3 mm"),
-    ),  # fmt: skip
+    pytest.param(THREADING, ["free", "radius", "radius"], id="plug_threading_1-2"),
     pytest.param(RAKE[:5], ["free", "line_on_plane"], id="rake_1-5"),
     pytest.param(RAKE[5:], ["free", "line_on_plane"], id="rake_take2_1-3"),
     pytest.param(
@@ -191,14 +186,14 @@ POOLED_SELECTION = [
 @pytest.mark.parametrize(("names", "expected"), POOLED_SELECTION)
 def test_selection_on_pooled_stored_labels(data_dir, names, expected):
     demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
-    result = learn_task(demos, use_labels=True)
+    result = fit_task(demos, use_labels=True)
     assert [fit.type for fit in result.fits] == expected
 
 
 @pytest.mark.parametrize(("names", "expected"), [pytest.param(*p.values, id=p.id) for p in POOLED_SELECTION])
 def test_selection_on_pooled_automatic_segmentation(data_dir, names, expected):
     demos = [load_demo(data_dir / "demos" / f"{name}.csv") for name in names]
-    assert [fit.type for fit in learn_task(demos).fits] == expected
+    assert [fit.type for fit in fit_task(demos).fits] == expected
 
 
 AUTO_MISSES = {
@@ -215,5 +210,5 @@ AUTO_MISSES = {
      for p in SELECTION],
 )  # fmt: skip
 def test_selection_on_automatic_segmentation(data_dir, name, expected):
-    result = learn_task([load_demo(data_dir / "demos" / f"{name}.csv")])
+    result = fit_task([load_demo(data_dir / "demos" / f"{name}.csv")])
     assert [fit.type for fit in result.fits] == expected

@@ -18,6 +18,7 @@ from .errors import (
     DemoFormatError,
     FitError,
     ModelFormatError,
+    OutputError,
 )
 
 _LAZY = {
@@ -30,7 +31,6 @@ _LAZY = {
     "TaskModel": "model",
     "Mode": "model",
     "fit_task": "pipeline",
-    "learn_task": "pipeline",
     "segment": "segmentation",
     "ContactMonitor": "monitor",
     "AdmittanceController": "control",
@@ -52,6 +52,7 @@ __all__ = [
     "DemoFormatError",
     "FitError",
     "ModelFormatError",
+    "OutputError",
     "__version__",
     *_LAZY,
 ]
