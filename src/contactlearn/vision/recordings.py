@@ -409,13 +409,13 @@ def read_bag_images(
             depth, unmatched = _match_depth(stamps, depth_stamps, depth_frames)
         camera = None
         if info_topic is not None:
-            camera = _camera_from_info(_first(reader, _connections(reader, path, [info_topic], INFO_TYPE)),
-                                       where=f"{path}: {info_topic}")  # fmt: skip
+            info = _first(reader, _connections(reader, path, [info_topic], INFO_TYPE), path)
+            camera = _camera_from_info(info, where=f"{path}: {info_topic}")
         tf_topics = [topic for topic in (tf_topic, tf_static_topic) if topic in reader.topics]
         tf = None
         if tf_topics:
-            tf = _TfTree.from_messages(_deserialized(reader, _connections(reader, path, tf_topics, TF_TYPE)),
-                                       static_topic=tf_static_topic)  # fmt: skip
+            messages = _deserialized(reader, _connections(reader, path, tf_topics, TF_TYPE), path)
+            tf = _TfTree.from_messages(messages, static_topic=tf_static_topic)
     T_tcp, inside = None, np.ones(len(stamps), bool)
     if tf is not None:
         T_tcp, inside = tf.lookup(base_frame, tcp_frame, stamps, where=path)
@@ -447,7 +447,7 @@ def camera_from_bag(
 
     path = Path(path)
     with _open_bag(path) as reader:
-        return _camera_from_info(_first(reader, _connections(reader, path, [info_topic], INFO_TYPE)),
+        return _camera_from_info(_first(reader, _connections(reader, path, [info_topic], INFO_TYPE), path),
                                  where=f"{path}: {info_topic}")  # fmt: skip
 
 
@@ -466,7 +466,7 @@ def _read_frames(reader: Any, connections: Any, path: Path, topic: str, decode: 
     from ..bags import _deserialized, _stamp_ns
 
     stamps, frames = [], []
-    for i, (_, log_time, msg) in enumerate(_deserialized(reader, connections)):
+    for i, (_, log_time, msg) in enumerate(_deserialized(reader, connections, path)):
         if i % every == 0:
             stamps.append(_stamp_ns(msg.header, log_time))
             frames.append(decode(msg, f"{path}: {topic} message {i}"))
@@ -497,10 +497,10 @@ def _match_depth(stamps: NDArray[np.int64], depth_stamps: NDArray[np.int64], dep
     return out, int(np.count_nonzero(~matched))
 
 
-def _first(reader: Any, connections: Any) -> Any:
+def _first(reader: Any, connections: Any, path: Path) -> Any:
     from ..bags import _deserialized
 
-    for _, _, msg in _deserialized(reader, connections):
+    for _, _, msg in _deserialized(reader, connections, path):
         return msg
     return None
 
