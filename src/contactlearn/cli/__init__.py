@@ -17,7 +17,7 @@ from pathlib import Path
 from .. import __version__
 from ..errors import ContactLearnError
 from ..fileio import output_transaction
-from . import bench, calibrate, demo, learn, lift, replay, ros, sim
+from . import bench, calibrate, camera, demo, detect, label, learn, lift, replay, ros, sim, train_keypoints
 from ._common import HelpFormatter, error, say, speaking
 
 #: Kept out of the module docstring, which ``python -OO`` strips.
@@ -32,6 +32,10 @@ COMMANDS = (
     ros.add,
     sim.add,
     calibrate.add,
+    camera.add,
+    label.add,
+    train_keypoints.add,
+    detect.add,
     demo.add,
     bench.add,
 )
