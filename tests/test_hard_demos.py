@@ -47,9 +47,7 @@ def test_a_contact_cut_to_3_5_s_is_found(seed):
 @pytest.mark.parametrize(
     "seed",
     [
-        pytest.param(
-            0, marks=pytest.mark.xfail(strict=True, reason="count right, the 4 s contact typed free")
-        ),
+        pytest.param(0, marks=pytest.mark.xfail(strict=True, reason="types right, agreement 77 %")),
         1,
         2,
         3,
