@@ -1,6 +1,8 @@
 """Segmentation of the shared real demonstrations against the authors' stored labels.
 
-The labels only grade the result; the segmentation never sees them. Target (issue 2): the right
+The labels only grade the result; the segmentation never sees them. The counts, types and
+agreement of each file held out (the penalty chosen on the other sessions) are asserted by
+``test_real_heldout.py``; here, the aim and the agreement given the count. Target (issue 2): the right
 number of modes and >= 90 % frame agreement on every file, aim 95 % (measured: every count right,
 92.9-100 %). Skips when the data are absent.
 """
@@ -44,14 +46,6 @@ def test_agreement_meets_the_aim(data_dir, name):
     t, kp, reference = _load(data_dir, name)
     seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)
     assert np.mean(seg.labels == reference) >= 0.95
-
-
-@pytest.mark.parametrize("name", list(FILES))
-def test_modes_and_agreement_meet_the_target(data_dir, name):
-    t, kp, reference = _load(data_dir, name)
-    seg = segment(t, kp.poses, pose_kind=kp.pose_kind, keypoints=kp.reference)
-    assert seg.n_modes == FILES[name]
-    assert np.mean(seg.labels == reference) >= 0.90
 
 
 @pytest.mark.parametrize("name", list(FILES))

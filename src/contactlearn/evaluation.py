@@ -140,10 +140,7 @@ def candidates(demo: Demonstration, *, name: str | None = None, max_modes: int =
             labels[m] = ConstraintSegmenter(n_modes=m, **same).fit(track).labels_[0]
     costs = {m: c for m, c in costs.items() if m in labels}
     reference = None if demo.labels is None else demo.labels[kp.kept]
-    tolerance = max(auto.tolerance_, 0.003)
-    return FileCandidates(
-        name or Path(demo.source).stem, demo, kp, t, reference, costs, labels, unit, tolerance
-    )
+    return FileCandidates(name or Path(demo.source).stem, demo, kp, t, reference, costs, labels, unit)
 
 
 def choose_penalty(train: Sequence[FileCandidates], expected: Mapping[str, Sequence[str]]) -> float:

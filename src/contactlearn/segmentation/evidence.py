@@ -174,7 +174,7 @@ def refit(previous: ModeFit, in_mode: list[Mask], task: list[Frames]) -> ModeFit
     seed = [m & (d <= f.tolerance) for m, d, f in zip(in_mode, previous.distances, task, strict=True)]
     if sum(int(s.sum()) for s in seed) < task[0].min_frames:
         seed = in_mode
-    params, _ = robust_params(previous.constraint, in_mode, seed, task)
+    params, _ = robust_params(previous.constraint, in_mode, seed, task, other_starts=False)
     return _mode_fit(previous.constraint, params, task)
 
 
