@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -9,11 +11,14 @@ from scipy.spatial.transform import Rotation
 from contactlearn.constraints import CONSTRAINT_TYPES, Hinge, LineOnPlane, Radius, get_constraint
 from contactlearn.constraints.base import (
     AXIS_POINT_SPACING,
+    CHUNK,
     OBJECT_MARGIN,
     OBJECT_REACH,
     chi2_quantile,
     chi_quantile,
     on_object,
+    pose_columns,
+    residual_rows,
 )
 from contactlearn.errors import FitError
 from contactlearn.geometry import (
@@ -147,3 +152,27 @@ def test_a_contact_is_on_the_object_within_twice_its_keypoint_extent_and_a_margi
     assert OBJECT_REACH * 0.1 + OBJECT_MARGIN < np.linalg.norm(far["p0"])
     assert on_object(cls, near, keypoints) and not on_object(cls, far, keypoints)
     assert on_object(cls, far, None)  # one tracked point: no extent to hold it to
+
+
+@pytest.mark.parametrize("name", CONSTRAINED)
+@pytest.mark.parametrize("n_frames", [1, CHUNK, 2 * CHUNK + 5])
+def test_chunked_residuals_equal_casadi_evaluating_all_frames_at_once(name, n_frames):
+    cls = get_constraint(name)
+    rng = np.random.default_rng(n_frames)
+    theta = cls.flatten(_random_params(cls, rng))
+    columns = pose_columns(np.stack([_random_pose(rng) for _ in range(n_frames)]))
+    whole = np.asarray(cls.residual_function().map(n_frames)(theta, columns)).T
+    np.testing.assert_allclose(residual_rows(cls, theta, columns), whole, rtol=1e-15, atol=1e-15)
+
+
+def test_chunked_residuals_from_many_threads_are_each_threads_own():
+    cls = get_constraint("radius")
+    rng = np.random.default_rng(7)
+    columns = pose_columns(np.stack([_random_pose(rng) for _ in range(3 * CHUNK)]))
+    thetas = [cls.flatten(_random_params(cls, rng)) for _ in range(8)]
+    expected = [residual_rows(cls, theta, columns) for theta in thetas]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        for _ in range(5):
+            got = list(pool.map(lambda theta: residual_rows(cls, theta, columns), thetas))
+            for a, b in zip(got, expected, strict=True):
+                np.testing.assert_array_equal(a, b)

@@ -15,6 +15,7 @@ Jacobians with respect to a spatial twist or to the paper's xyz+Euler vector, pa
 
 from __future__ import annotations
 
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -167,11 +168,7 @@ class Constraint(ABC):
     @classmethod
     def residuals(cls, params: Params, poses: ArrayLike) -> Array:
         """Constraint rows for many frames: poses (N, 4, 4) object in base -> (N, n_rows) [m]."""
-        columns = pose_columns(poses)
-        if cls.n_rows == 0:
-            return np.zeros((columns.shape[1], 0))
-        # Called on a (12, N) matrix, the (12, 1) Function is evaluated column by column.
-        return np.asarray(cls.residual_function()(cls.flatten(params), columns)).T
+        return residual_rows(cls, cls.flatten(params), pose_columns(poses))
 
     @classmethod
     def jacobian_function(cls, kind: Literal["twist", "euler"] = "twist") -> ca.Function:
@@ -231,6 +228,56 @@ def check_params(cls: type[Constraint], params: Mapping[str, ArrayLike]) -> Para
             msg = f"{a}, {b}: expected two distinct points, got {out[a].tolist()} for both"
             raise ValueError(msg)
     return out
+
+
+#: Frames per evaluation of a type's residual map (its buffers are allocated once per type).
+CHUNK = 2048
+
+
+def residual_rows(cls: type[Constraint], theta: ArrayLike, columns: Array) -> Array:
+    """h (N, n_rows) [m] of pose columns (12, N) at the flat parameters ``theta``.
+
+    Evaluated in chunks of :data:`CHUNK` frames through a CasADi map's buffers, which read and
+    write NumPy memory in place: handing CasADi a (12, N) array costs ~0.3 us per number (0.2 s
+    for 70k frames, ten times the evaluation), so the loops that call this on long
+    demonstrations (segmentation, trimming, held-out scores) spent most of their time there.
+    """
+    frames = np.ascontiguousarray(np.asarray(columns, dtype=np.float64).T)  # (N, 12) = CasADi's (12, N)
+    if cls.n_rows == 0:
+        return np.zeros((len(frames), 0))
+    return _ResidualChunks.of(cls)(np.asarray(theta, dtype=np.float64).ravel(), frames)
+
+
+class _ResidualChunks:
+    """One type's residual map over :data:`CHUNK` frames with its input and output buffers."""
+
+    def __init__(self, cls: type[Constraint]) -> None:
+        self.n_rows = cls.n_rows
+        self._map = cls.residual_function().map(f"h_{cls.type}_chunk", "serial", CHUNK, [0], [])
+        self._buffer, self._run = self._map.buffer()
+        self._theta = np.zeros(cls.n_params())
+        self._frames = np.zeros((CHUNK, 12))
+        self._rows = np.zeros((CHUNK, cls.n_rows))
+        self._buffer.set_arg(0, memoryview(self._theta))
+        self._buffer.set_arg(1, memoryview(self._frames))
+        self._buffer.set_res(0, memoryview(self._rows))
+        self._lock = threading.Lock()
+
+    @classmethod
+    @cache
+    def of(cls, constraint: type[Constraint]) -> _ResidualChunks:
+        return cls(constraint)
+
+    def __call__(self, theta: Array, frames: Array) -> Array:
+        out = np.empty((len(frames), self.n_rows))
+        with self._lock:
+            self._theta[:] = theta
+            for start in range(0, len(frames), CHUNK):
+                chunk = frames[start : start + CHUNK]
+                self._frames[: len(chunk)] = chunk
+                self._run()
+                out[start : start + len(chunk)] = self._rows[: len(chunk)]
+        return out
 
 
 def pose_columns(poses: ArrayLike) -> Array:

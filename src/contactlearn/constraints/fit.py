@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
-from .base import Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns
+from .base import Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns, residual_rows
 from .motion import moves_beyond_noise, spread_and_noise
 
 MIN_FRAMES = 10
@@ -363,16 +363,11 @@ def _theta_jacobian(cls: type[Constraint]) -> ca.Function:
     return ca.Function(f"dh_{cls.type}", [theta, pose], [h, ca.jacobian(h, theta)])
 
 
-@lru_cache(maxsize=32)
-def _residual_map(cls: type[Constraint], n: int) -> ca.Function:
-    return cls.residual_function().map(n)
-
-
 def _norms(cls: type[Constraint], theta: Array, columns: Array, grouping: _Grouping | None = None,
            weights: Array | None = None) -> Array:  # fmt: skip
     """Per-frame residual norms (N,) [m] for pose columns (12, N); with a ``grouping``, of the
     residuals with each demonstration's offset (:func:`_offsets` from the ``weights``)."""
-    rows = np.asarray(_residual_map(cls, columns.shape[1])(theta, columns)).T
+    rows = residual_rows(cls, theta, columns)
     if grouping is not None:
         rows = grouping.shifted(
             rows, _offsets(rows, np.ones(len(rows)) if weights is None else weights, grouping)
@@ -429,7 +424,7 @@ def _centred(model: _Model, theta: Array, columns: Array, weights: Array, groupi
              ) -> tuple[Array, Array]:  # fmt: skip
     """theta with the nuisance parameter at the demonstrations' weighted mean, and each
     demonstration's offset from it (G,)."""
-    rows = np.asarray(_residual_map(model.cls, columns.shape[1])(theta, columns)).T
+    rows = residual_rows(model.cls, theta, columns)
     offsets = _offsets(rows, weights, grouping)
     total = np.bincount(grouping.groups, weights=weights, minlength=grouping.n_groups)
     mean = float(np.sum(offsets * total) / max(total.sum(), 1e-300))
@@ -469,7 +464,7 @@ def grouped_values(fit_params: Params, kind: str, poses: ArrayLike, groups: Arra
     theta = cls.flatten(fit_params)
     columns = pose_columns(check_poses(poses))
     grouping = _grouping(model, theta, columns, groups)
-    rows = np.asarray(_residual_map(cls, columns.shape[1])(theta, columns)).T
+    rows = residual_rows(cls, theta, columns)
     return float(fit_params[grouping.name]) + _offsets(rows, np.ones(len(rows)), grouping)
 
 
@@ -551,11 +546,12 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
     total = weights.sum()
     normal = _normal_map(model.cls, columns.shape[1])
     free = model.free_index
+    frames, frame_weights = ca.DM(columns), ca.DM(weights[None, :])  # converted once, not per step
 
     def sums(th: Array) -> tuple[float, Array, Array]:
         if grouping is not None:
             return _grouped_sums(model, th, columns, weights, grouping)
-        cost, grad, hess = normal(th, columns, weights[None, :])
+        cost, grad, hess = normal(th, frames, frame_weights)
         return float(cost), np.asarray(grad).ravel()[free], np.asarray(hess)[np.ix_(free, free)]
 
     def evaluate(th: Array):
@@ -792,7 +788,7 @@ def _objective(model: _Model, theta: Array, columns: Array, weights: Array, scal
     a weighted frame; see the module docstring), and the largest violation of its equality rows."""
     eq, _, beta, _, _ = (np.asarray(x) for x in model.aux(theta))
     violation = float(np.max(np.abs(eq), initial=0.0))
-    rows = np.asarray(_residual_map(model.cls, columns.shape[1])(theta, columns))
+    rows = residual_rows(model.cls, theta, columns).T
     used = weights > 0
     mean_sq = float(np.sum(weights * np.sum(rows**2, axis=0)) / weights.sum())
     slack = float(np.abs(rows[:, used]).max(initial=0.0))
@@ -817,7 +813,7 @@ def _active_set(chosen: Array, worst: Array) -> Array:
 
 def _row_max(cls: type[Constraint], theta: Array, columns: Array) -> Array:
     """Per-frame largest |row| (N,) [m]."""
-    return np.abs(np.asarray(_residual_map(cls, columns.shape[1])(theta, columns))).max(axis=0)
+    return np.abs(residual_rows(cls, theta, columns)).max(axis=1)
 
 
 # --- uncertainty ----------------------------------------------------------------------------
@@ -847,15 +843,15 @@ def _bootstrap_weights(groups: Array, blocks: dict[int, int], rng: np.random.Gen
     """
     ids = np.unique(groups)
     weights = np.zeros((replicates, len(groups)))
-    rows = np.arange(replicates)[:, None]
     chosen = rng.choice(ids, size=(replicates, len(ids))) if len(ids) > 1 else np.tile(ids, (replicates, 1))
     for g in ids:
         index = np.flatnonzero(groups == g)
         n, length = len(index), blocks[g]
         starts = rng.integers(0, n - length + 1, size=(replicates, -(-n // length)))
-        picks = (starts[:, :, None] + np.arange(length)).reshape(replicates, -1)[:, :n]
-        copies = (chosen == g).sum(axis=1)[:, None]  # how often each replicate drew demo g
-        np.add.at(weights, (rows, index[picks]), copies.astype(float))
+        copies = (chosen == g).sum(axis=1)  # how often each replicate drew demo g
+        for r in range(replicates):  # one replicate at a time: no (R, N) index arrays (100 MB at 70k)
+            picks = (starts[r, :, None] + np.arange(length)).ravel()[:n]
+            weights[r] += copies[r] * np.bincount(index[picks], minlength=len(groups))
     return weights
 
 
