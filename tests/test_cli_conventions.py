@@ -39,12 +39,15 @@ def command_lines(demo, out):
 
 
 @pytest.mark.parametrize("command", ["fit", "segment", "lift", "replay"])
-@pytest.mark.parametrize("place", ["a folder", "under a file"])
+@pytest.mark.parametrize("place", ["a folder", "under a file", "a name too long"])
 def test_a_bad_output_place_is_a_one_line_error_before_any_work(tmp_path, capsys, cable_csv, command, place):
     (tmp_path / "file").write_text("")
-    out = tmp_path if place == "a folder" else tmp_path / "file" / "out.csv"
+    out, expected = {
+        "a folder": (tmp_path, "is a folder, expected a file name"),
+        "under a file": (tmp_path / "file" / "out.csv", "file is not a folder"),
+        "a name too long": (tmp_path / ("9" * 300), "cannot write there (File name too long)"),
+    }[place]
     assert main(command_lines(cable_csv, out)[command]) == 1
-    expected = "is a folder, expected a file name" if place == "a folder" else "file is not a folder"
     line = one_line_error(capsys)
     assert line.startswith(f"error: -o {out}: ") and expected in line
     assert os.listdir(tmp_path) == ["file"]
@@ -115,7 +118,7 @@ def test_an_interrupt_while_the_outputs_are_renamed_says_they_were_written(tmp_p
 
     def replace_and_interrupt(src, dst):
         real_replace(src, dst)
-        os.kill(os.getpid(), signal.SIGINT)
+        signal.raise_signal(signal.SIGINT)  # to this thread, handled before it returns
 
     monkeypatch.setattr(fileio.os, "replace", replace_and_interrupt)
     plot = tmp_path / "seg.png"

@@ -128,6 +128,19 @@ def test_an_output_folder_must_not_be_a_file(tmp_path):
     assert check_output_folder(tmp_path / "new" / "plots") == tmp_path / "new" / "plots"
 
 
+@pytest.mark.parametrize("where", ["name", "parent"])
+def test_a_name_too_long_for_the_file_system_is_refused(tmp_path, where):
+    long = "9" * 300  # Linux file systems hold 255 bytes a name
+    path = tmp_path / long if where == "name" else tmp_path / long / "m.json"
+    with pytest.raises(OutputError, match=r"-o .*9(/m.json)?: cannot write there \(File name too long\)"):
+        check_output_path(path, flag="-o")
+    with pytest.raises(OutputError, match=r"--plot .*9: cannot write there \(File name too long\)"):
+        check_output_folder(tmp_path / long, flag="--plot")
+    with pytest.raises(OutputError, match="File name too long"):
+        write_text_atomic(path, "x")
+    assert os.listdir(tmp_path) == []
+
+
 def test_an_error_while_writing_names_the_file(tmp_path):
     with pytest.raises(OutputError, match=r"m\.json: cannot write \(No space left on device\)"):
         with atomic_output(tmp_path / "m.json"):
@@ -179,7 +192,7 @@ def test_an_interrupt_during_the_renames_is_held_until_all_are_done(tmp_path, mo
 
     def replace_and_interrupt(src, dst):
         real_replace(src, dst)
-        os.kill(os.getpid(), signal.SIGINT)
+        signal.raise_signal(signal.SIGINT)  # to this thread, handled before it returns
 
     monkeypatch.setattr(fileio.os, "replace", replace_and_interrupt)
     with pytest.raises(KeyboardInterrupt), output_transaction() as transaction:

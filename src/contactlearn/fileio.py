@@ -187,11 +187,28 @@ def read_json(path: str | os.PathLike[str], error: type[Exception], *, what: str
 def check_output_path(path: str | os.PathLike[str], *, flag: str | None = None) -> Path:
     """``path`` if a file can be written there, else :class:`~contactlearn.errors.OutputError`.
 
-    Refused: an existing folder, a parent that is not a folder, a folder without write permission.
-    Missing parent folders are fine (they are created). ``flag`` (e.g. ``"-o"``) prefixes the message.
+    Refused: an existing folder, a parent that is not a folder, a folder without write permission,
+    a name the file system cannot hold (too long). Missing parent folders are fine (they are
+    created). ``flag`` (e.g. ``"-o"``) prefixes the message.
     """
     path = Path(path)
     where = f"{flag} {path}" if flag else str(path)
+    with _cannot_look_at(where):
+        _check_writable_place(path, where)
+    return path
+
+
+@contextmanager
+def _cannot_look_at(where: str) -> Iterator[None]:
+    """OSError (e.g. a name longer than the file system allows) -> a one-line OutputError."""
+    try:
+        yield
+    except OSError as problem:
+        msg = f"{where}: cannot write there ({problem.strerror})"
+        raise OutputError(msg) from None
+
+
+def _check_writable_place(path: Path, where: str) -> None:
     if path.is_dir():
         msg = f"{where}: is a folder, expected a file name"
         raise OutputError(msg)
@@ -204,16 +221,16 @@ def check_output_path(path: str | os.PathLike[str], *, flag: str | None = None) 
     if not os.access(parent, os.W_OK | os.X_OK):
         msg = f"{where}: cannot write in {parent} (permission denied)"
         raise OutputError(msg)
-    return path
 
 
 def check_output_folder(path: str | os.PathLike[str], *, flag: str | None = None) -> Path:
     """``path`` if it is an existing folder or one that can be created, else ``OutputError``."""
     path = Path(path)
     where = f"{flag} {path}" if flag else str(path)
-    if path.exists() and not path.is_dir():
-        msg = f"{where}: is a file, expected a folder"
-        raise OutputError(msg)
+    with _cannot_look_at(where):
+        if path.exists() and not path.is_dir():
+            msg = f"{where}: is a file, expected a folder"
+            raise OutputError(msg)
     check_output_path(path / "_", flag=flag)
     return path
 
