@@ -7,7 +7,9 @@ as CSV and fitted by the CLI in a fresh process, as a user runs it: the times in
 start and the imports (~1.5 s). Peak memory is the process's maximum resident set
 (``wait4``). Targets (issue 10): 200k frames in <= 10 s and <= 300 MB, and a model file that
 stays small (the model stores a pose each ``model.TRAJECTORY_SPACING`` of motion, so its size
-follows the path, not the frame count).
+follows the path, not the frame count). Each row also says whether the fit is right: the
+modes' types against the truth (free, radius, radius) and each pivot's distance from the true
+one [mm]; ``--use-labels`` fits on the file's true labels instead (segmentation left out).
 """
 
 from __future__ import annotations
@@ -21,31 +23,50 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from contactlearn.synthetic import cable_demo
 
 RATE = 100.0  # [Hz]
 
 
-def fit_once(frames: int, folder: Path) -> dict:
-    demo = cable_demo(frames_per_mode=frames // 3, rate=RATE, seed=0).demo
+def fit_once(frames: int, folder: Path, *, use_labels: bool = False) -> dict:
+    synthetic = cable_demo(frames_per_mode=frames // 3, rate=RATE, seed=0)
+    demo = synthetic.demo
     csv, model = folder / f"demo_{frames}.csv", folder / f"model_{frames}.json"
     demo.to_csv(csv)
+    command = [sys.executable, "-m", "contactlearn", "-q", "fit", str(csv), "-o", str(model)]
     start = time.perf_counter()
-    child = subprocess.Popen([sys.executable, "-m", "contactlearn", "-q", "fit", str(csv), "-o", str(model)],
+    child = subprocess.Popen([*command, *(["--use-labels"] if use_labels else [])],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
     _, status, usage = os.wait4(child.pid, 0)
     seconds = time.perf_counter() - start
     error = child.stderr.read().decode().strip() if child.stderr else ""
     if os.waitstatus_to_exitcode(status) != 0:
         return {"frames": demo.n_frames, "error": error}
+    modes = json.loads(model.read_text())["modes"]
     return {
         "frames": demo.n_frames,
         "seconds": round(seconds, 2),
         "peak_mb": round(usage.ru_maxrss / 1024, 1),
         "model_mb": round(model.stat().st_size / 1e6, 3),
         "csv_mb": round(csv.stat().st_size / 1e6, 1),
-        "stored_poses": sum(len(m["trajectory"]["t"]) for m in json.loads(model.read_text())["modes"]),
+        "stored_poses": sum(len(m["trajectory"]["t"]) for m in modes),
+        "types": [m["constraint"]["type"] for m in modes],
+        "right_types": [m["constraint"]["type"] for m in modes] == synthetic.types,
+        "pivot_error_mm": _pivot_errors(modes, synthetic.truth),
     }
+
+
+def _pivot_errors(modes: list[dict], truth: list[dict]) -> list[float] | None:
+    """Each true pivot's distance [mm] from the fitted one of the same order; None if the count
+    of pivots differs."""
+    fitted = [m["constraint"]["params"]["center"] for m in modes if m["constraint"]["type"] == "radius"]
+    true = [t["center"] for t in truth if "center" in t]
+    if len(fitted) != len(true):
+        return None
+    distances = np.linalg.norm(np.subtract(fitted, true), axis=1)
+    return [round(1e3 * float(d), 1) for d in distances]
 
 
 def plot(rows: list[dict], path: Path) -> None:
@@ -76,11 +97,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, nargs="+", default=[10_000, 50_000, 100_000, 200_000])
     parser.add_argument("--out", type=Path, help="draw the curve into this PNG")
     parser.add_argument("--json", type=Path, help="write the rows as JSON")
+    parser.add_argument("--use-labels", action="store_true", help="fit on the true labels (no segmentation)")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for frames in args.frames:
-            rows.append(fit_once(frames, Path(tmp)))
+            rows.append(fit_once(frames, Path(tmp), use_labels=args.use_labels))
             print(json.dumps(rows[-1]), flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
