@@ -175,3 +175,23 @@ def test_every_flag_has_help_and_help_shows_every_default(name, parser):
         if default not in (None, False, argparse.SUPPRESS, []) and action.option_strings:
             shown = f"(default: {default})"
             assert shown in " ".join(text.split()), f"{name} {action.option_strings}: {shown} not in --help"
+
+
+def test_only_cli_common_writes_to_the_terminal():
+    """What a command says goes through ``cli._common`` (logging: -v/-q, stderr vs stdout)."""
+    import ast
+    from pathlib import Path
+
+    package = Path(main.__code__.co_filename).parents[1]
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        if path == package / "cli" / "_common.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            called = node.func if isinstance(node, ast.Call) else None
+            printing = isinstance(called, ast.Name) and called.id == "print"
+            stream = (isinstance(node, ast.Attribute) and node.attr in ("stdout", "stderr")
+                      and isinstance(node.value, ast.Name) and node.value.id == "sys")  # fmt: skip
+            if printing or stream:
+                found.append(f"{path.relative_to(package)}:{node.lineno}")
+    assert not found, f"writes to the terminal outside cli/_common.py: {found}"

@@ -29,6 +29,7 @@ from conftest import shared_data_dir
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 RUN = ("bash", "python")
+NOT_RUN_LANGUAGES = ("text",)  # a block that cannot run as written (needs a robot, shows output)
 NOT_RUN = re.compile(r"^\s*(\w+=\S*\s+)*(pip install|python -m pip install|python -m pytest)\b")
 NEEDS_DATA = re.compile(r"shared/data|CONTACTLEARN_DATA")
 EXTRAS = {"cv2", "torch", "mujoco", "rospy"}
@@ -122,6 +123,16 @@ def test_code_block_runs_as_written(block: Block, pages, monkeypatch):
             raise
         page.skipped = f"needs {error.name} (an optional extra), not installed; from {block.id} on"
         pytest.skip(page.skipped)
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[str(p.relative_to(ROOT)) for p in PAGES])
+def test_every_block_says_whether_it_runs(page):
+    unlabelled = [
+        f"{page.relative_to(ROOT)}:{page.read_text().count(chr(10), 0, m.start()) + 1} ```{m.group(1)}"
+        for m in _FENCE.finditer(page.read_text())
+        if m.group(1) not in RUN + NOT_RUN_LANGUAGES
+    ]
+    assert not unlabelled, f"fence these ```bash, ```python (run) or ```text (not run): {unlabelled}"
 
 
 def test_the_rules_find_the_blocks(tmp_path):
