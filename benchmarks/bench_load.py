@@ -1,15 +1,18 @@
 """Load: ``contactlearn fit`` on long demonstrations — wall time, peak memory, model size.
 
-Run ``python benchmarks/bench_load.py [--frames 10000 50000 100000 200000] [--out load.png]``.
+Run ``python benchmarks/bench_load.py [--frames 10000 50000 100000 200000] [--out load.png]``
+(under ``flock`` when other timed runs share the machine).
 Each size is a synthetic cable demonstration (``synthetic.cable_demo``: free space, then taut
-around two pivots, 1 mm keypoint noise) at 100 Hz with ``frames / 3`` frames per mode, written
+around two pivots, 1 mm keypoint noise) at 100 Hz (``--rate``) with ``frames / 3`` frames per
+mode, the same motion at any size (a longer demonstration is a slower one), written
 as CSV and fitted by the CLI in a fresh process, as a user runs it: the times include Python's
 start and the imports (~1.5 s). Peak memory is the process's maximum resident set
 (``wait4``). Targets (issue 10): 200k frames in <= 10 s and <= 300 MB, and a model file that
 stays small (the model stores a pose each ``model.TRAJECTORY_SPACING`` of motion, so its size
 follows the path, not the frame count). Each row also says whether the fit is right: the
 modes' types against the truth (free, radius, radius) and each pivot's distance from the true
-one [mm]; ``--use-labels`` fits on the file's true labels instead (segmentation left out).
+one [mm]; ``--fit labels`` fits on the file's true labels instead (``--use-labels``: no
+segmentation), ``--fit both`` (the default) does both.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ from contactlearn.synthetic import cable_demo
 RATE = 100.0  # [Hz]
 
 
-def fit_once(frames: int, folder: Path, *, use_labels: bool = False) -> dict:
-    synthetic = cable_demo(frames_per_mode=frames // 3, rate=RATE, seed=0)
+def fit_once(frames: int, folder: Path, *, use_labels: bool = False, rate: float = RATE) -> dict:
+    synthetic = cable_demo(frames_per_mode=frames // 3, rate=rate, seed=0)
     demo = synthetic.demo
     csv, model = folder / f"demo_{frames}.csv", folder / f"model_{frames}.json"
     demo.to_csv(csv)
@@ -69,26 +72,32 @@ def _pivot_errors(modes: list[dict], truth: list[dict]) -> list[float] | None:
     return [round(1e3 * float(d), 1) for d in distances]
 
 
-def plot(rows: list[dict], path: Path) -> None:
+def plot(rows: list[dict], path: Path, *, rate: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    rows = [r for r in rows if "seconds" in r]
-    fig = Figure(figsize=(9, 3.2), layout="constrained")
-    n = [r["frames"] for r in rows]
-    for ax, key, label, target in zip(fig.subplots(1, 3), ("seconds", "peak_mb", "model_mb"),
-                                      ("wall time [s]", "peak memory [MB]", "model file [MB]"),
-                                      (10.0, 300.0, None), strict=True):  # fmt: skip
-        ax.plot(n, [r[key] for r in rows], "o-")
+    fig = Figure(figsize=(10, 3.4), layout="constrained")
+    axes = fig.subplots(1, 3)
+    for i, fit in enumerate(("automatic", "labels")):
+        done = [r for r in rows if "seconds" in r and r["fit"] == fit]
+        n = np.array([r["frames"] for r in done])
+        wrong = np.array([not r["right_types"] for r in done], dtype=bool)
+        for ax, key in zip(axes, ("seconds", "peak_mb", "model_mb"), strict=True):
+            y = np.array([r[key] for r in done])
+            ax.plot(n, y, "o-", color=f"C{i}", label="fit" if fit == "automatic" else "fit --use-labels")
+            ax.plot(n[wrong], y[wrong], "x", color="C3", ms=10, mew=2,
+                    label="wrong modes" if fit == "automatic" and wrong.any() else None)  # fmt: skip
+    for ax, label, target in zip(axes, ("wall time [s]", "peak memory [MB]", "model file [MB]"),
+                                 (10.0, 300.0, None), strict=True):  # fmt: skip
         if target is not None:
             ax.axhline(target, color="C3", ls="--", lw=0.8, label="target at 200k")
-            ax.legend()
         ax.set_xlabel("frames")
         ax.set_ylabel(label)
         ax.set_ylim(bottom=0)
-    fig.suptitle("contactlearn fit on a synthetic cable demonstration at 100 Hz")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"contactlearn fit on a synthetic cable demonstration at {rate:g} Hz (whole process)")
     fig.savefig(path, dpi=120)
 
 
@@ -97,17 +106,22 @@ def main() -> None:
     parser.add_argument("--frames", type=int, nargs="+", default=[10_000, 50_000, 100_000, 200_000])
     parser.add_argument("--out", type=Path, help="draw the curve into this PNG")
     parser.add_argument("--json", type=Path, help="write the rows as JSON")
-    parser.add_argument("--use-labels", action="store_true", help="fit on the true labels (no segmentation)")
+    parser.add_argument("--fit", choices=["automatic", "labels", "both"], default="both",
+                        help="segment, fit on the true labels (--use-labels), or both")  # fmt: skip
+    parser.add_argument("--rate", type=float, default=RATE, help=f"frame rate [Hz] (default {RATE:g})")
     args = parser.parse_args()
+    fits = ["automatic", "labels"] if args.fit == "both" else [args.fit]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for frames in args.frames:
-            rows.append(fit_once(frames, Path(tmp), use_labels=args.use_labels))
-            print(json.dumps(rows[-1]), flush=True)
+            for fit in fits:
+                row = fit_once(frames, Path(tmp), use_labels=fit == "labels", rate=args.rate)
+                rows.append({"fit": fit, **row})
+                print(json.dumps(rows[-1]), flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     if args.out:
-        plot(rows, args.out)
+        plot(rows, args.out, rate=args.rate)
 
 
 if __name__ == "__main__":
