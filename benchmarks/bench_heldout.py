@@ -26,6 +26,7 @@ from contactlearn.evaluation import (
     SESSIONS,
     geometric_start,
     held_out,
+    held_out_geometry,
     load_shared,
     recording_folds,
 )
@@ -47,6 +48,19 @@ def print_table(title: str, rows) -> None:
           f"{100 * min(agreement):.1f}% median {100 * np.median(agreement):.1f}%")  # fmt: skip
 
 
+def print_geometry(rows) -> None:
+    print("\nthe first contact's geometry from the leave-one-session-out segmentations, against the "
+          "data's notes (the back pivot inside the 95 % region; the table normal within 2 deg)")  # fmt: skip
+    for r in rows:
+        unit, scale = ("cm", 100.0) if r.quantity == "back pivot" else ("deg", 1.0)
+        verdict = "right" if r.right else "MISSED"
+        print(f"  {r.name:<22} {r.quantity:<12} error {scale * r.error:6.2f} {unit:<3} "
+              f"95 % semi-axis {scale * r.half_width:8.2f} {unit:<3} {verdict}")  # fmt: skip
+    for quantity in ("back pivot", "table normal"):
+        chosen = [r for r in rows if r.quantity == quantity]
+        print(f"{quantity}: {sum(r.right for r in chosen)}/{len(chosen)} right")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("data", nargs="?", type=Path,
@@ -57,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     files = load_shared(args.data)
     print_table("leave one recording out", held_out(files, recording_folds(list(files))))
-    print_table("leave one session out", held_out(files, SESSIONS))
+    by_session = held_out(files, SESSIONS)
+    print_table("leave one session out", by_session)
+    print_geometry(held_out_geometry(files, by_session))
     ranges = {name: f.right_scales(len(EXPECTED[name])) for name, f in files.items()}
     low, high = max(r[0] for r in ranges.values()), min(r[1] for r in ranges.values())
     print("\npenalty scales with the file's count right (all files: "

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from conftest import shared_data_dir
 
-from contactlearn.evaluation import EXPECTED, SESSIONS, held_out, load_shared
+from contactlearn.evaluation import EXPECTED, SESSIONS, held_out, held_out_geometry, load_shared
 
 
 @pytest.fixture(scope="module")
@@ -48,3 +48,22 @@ def test_every_count_is_right_over_a_range_of_penalties(shared):
     ranges = np.array([f.right_scales(len(EXPECTED[n])) for n, f in shared.items()])
     low, high = ranges[:, 0].max(), ranges[:, 1].min()
     assert low < 1.0 < high and high / low > 1.5
+
+
+@pytest.fixture(scope="module")
+def held_out_geometry_rows(shared, leave_one_session_out):
+    return held_out_geometry(shared, list(leave_one_session_out.values()))
+
+
+def test_held_out_pivots_lie_in_their_95_percent_regions(held_out_geometry_rows):
+    """Each cable file alone and each cable session pooled, segmented with the penalty chosen
+    without its session: the measured back pivot is inside the reported region (11 fits)."""
+    pivots = [r for r in held_out_geometry_rows if r.quantity == "back pivot"]
+    assert len(pivots) == 11 and all(r.right for r in pivots), [r for r in pivots if not r.right]
+
+
+def test_held_out_table_normals_are_within_two_degrees(held_out_geometry_rows):
+    """Measured 1.0-1.9 deg alone, 0.5-1.3 deg pooled: the recordings' frame is tilted per
+    session (tests/test_real_fit.py), the target is 2 deg (12 fits)."""
+    normals = [r for r in held_out_geometry_rows if r.quantity == "table normal"]
+    assert len(normals) == 12 and max(r.error for r in normals) < 2.0

@@ -13,6 +13,9 @@ real-data tests share:
   is right on all).
 - :func:`held_out`: leave-one-recording-out or leave-one-session-out; each held-out file is
   judged with the scale chosen without it: mode count, types, agreement with the labels.
+- :func:`held_out_geometry`: the geometry learned from the held-out segmentations against the
+  measured truth of the data's notes (the cable's back pivot inside the reported 95 % region,
+  the table's normal from vertical), per file and pooled over each held-out session.
 - Degradations of a demonstration (:func:`cut_stage`, :func:`drop_frames`, :func:`keep_first_part`,
   :func:`add_scatter`, :func:`with_glitches`, :func:`resample`), built from its labelled stages.
 
@@ -25,11 +28,13 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .constraints.base import chi2_quantile
+from .constraints.fit import fit_constraint
 from .constraints.select import CANDIDATES, select_constraint
 from .demonstration import Demonstration, load_demo
 from .keypoints import KeypointPoses, poses_from_keypoints
@@ -67,6 +72,10 @@ EXPECTED: dict[str, tuple[str, ...]] = {
     for session, names in SESSIONS.items()
     for name in names
 }
+#: The measured back pivot of the cable (the data's notes) [m], base frame: only to judge.
+BACK_PIVOT = np.array([-0.31187662, -0.36479221, -0.03707742])
+#: The table is level: its normal is vertical within about this [deg] (the issue's target).
+TABLE_NORMAL_DEG = 2.0
 #: Penalty scales tried when no scale gets every training count right.
 SCALES = np.geomspace(0.1, 10.0, 81)
 
@@ -203,6 +212,52 @@ def load_shared(data_dir: Path, names: Sequence[str] | None = None, **settings) 
     names = list(EXPECTED if names is None else names)
     return {name: candidates(load_demo(data_dir / "demos" / f"{name}.csv"), name=name, **settings)
             for name in names}  # fmt: skip
+
+
+# --- the geometry of the held-out segmentations against the measured truth ---------------------
+
+
+@dataclass(frozen=True)
+class HeldOutGeometry:
+    """The first contact's geometry, fitted to held-out segmentations, against the truth."""
+
+    name: str  # a file, or a fold's files pooled
+    quantity: Literal["back pivot", "table normal"]
+    error: float  # [m] centre from the measured pivot, or [deg] normal from vertical
+    half_width: float  # [m] or [deg]: the largest 95 % semi-axis reported for it
+    right: bool  # pivot inside the 95 % region; normal within TABLE_NORMAL_DEG
+
+
+def held_out_geometry(files: Mapping[str, FileCandidates], rows: Sequence[HeldOut]) -> list[HeldOutGeometry]:
+    """The first contact of each held-out file, alone and pooled over its fold, fitted
+    (:func:`~.constraints.fit.fit_constraint`: a sphere for the cable, a line on a plane for
+    the rake) to the frames its held-out segmentation gives it, judged against the data's
+    notes. Files whose held-out count has no contact are left out."""
+    out = []
+    folds: dict[str, list[HeldOut]] = {}
+    for row in rows:
+        if row.count > 1:
+            folds.setdefault(row.fold, []).append(row)
+    for fold, members in folds.items():
+        for group in [[row] for row in members] + ([members] if len(members) > 1 else []):
+            name = group[0].name if len(group) == 1 else f"{fold} pooled"
+            out.append(_first_contact(name, [files[row.name] for row in group], [row.count for row in group]))
+    return out
+
+
+def _first_contact(name: str, group: Sequence[FileCandidates], counts: Sequence[int]) -> HeldOutGeometry:
+    frames = [f.poses.poses[f.labels[m] == 1] for f, m in zip(group, counts, strict=True)]
+    groups = np.concatenate([np.full(len(p), k) for k, p in enumerate(frames)])
+    if group[0].poses.pose_kind == "position":
+        fit = fit_constraint("radius", np.concatenate(frames), groups=groups)
+        error = float(np.linalg.norm(fit.params["center"] - BACK_PIVOT))
+        return HeldOutGeometry(name, "back pivot", error, fit.half_widths()["center"],
+                               fit.in_region("center", BACK_PIVOT))  # fmt: skip
+    fit = fit_constraint("line_on_plane", np.concatenate(frames), keypoints=group[0].poses.reference,
+                         groups=groups)  # fmt: skip
+    angle = float(np.degrees(np.arccos(min(abs(fit.params["normal"][2]), 1.0))))
+    return HeldOutGeometry(name, "table normal", angle, float(np.degrees(fit.half_widths()["normal"])),
+                           angle <= TABLE_NORMAL_DEG)  # fmt: skip
 
 
 # --- where the geometry says a contact begins ----------------------------------------------------
