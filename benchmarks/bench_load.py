@@ -8,8 +8,9 @@ mode, the same motion at any size (a longer demonstration is a slower one), writ
 as CSV and fitted by the CLI in a fresh process, as a user runs it: the times include Python's
 start and the imports (~1.5 s). Peak memory is the process's maximum resident set
 (``wait4``). Targets (issue 10): 200k frames in <= 10 s and <= 300 MB, and a model file that
-stays small (the model stores a pose each ``model.TRAJECTORY_SPACING`` of motion, so its size
-follows the path, not the frame count). Each row also says whether the fit is right: the
+stays small (the model stores a pose each time a keypoint has moved ``model.TRAJECTORY_SPACING``
+from the last one stored: its size grows with the frames only as the keypoint noise crosses it).
+Each row also says whether the fit is right: the
 modes' types against the truth (free, radius, radius) and each pivot's distance from the true
 one [mm]; ``--fit labels`` fits on the file's true labels instead (``--use-labels``: no
 segmentation), ``--fit both`` (the default) does both.
