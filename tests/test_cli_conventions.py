@@ -195,3 +195,13 @@ def test_only_cli_common_writes_to_the_terminal():
             if printing or stream:
                 found.append(f"{path.relative_to(package)}:{node.lineno}")
     assert not found, f"writes to the terminal outside cli/_common.py: {found}"
+
+
+def test_bench_counts_its_sections_in_its_progress_and_prints_the_results(capsys, monkeypatch):
+    from contactlearn import bench
+
+    monkeypatch.setattr(bench, "SECTIONS", {"first": lambda: 1.25, "second": lambda: {"x_ms": 2.5}})
+    assert main(["bench"]) == 0
+    out, err = capsys.readouterr()
+    assert "first: 1.25" in out and "x_ms: 2.5" in out
+    assert "0/2" in err and "1/2 " in err and "second" in err and "3/2" not in err  # of 2, not of 7

@@ -355,22 +355,25 @@ def bench_lift(*, repeats: int = 5) -> dict[str, float]:
             "depth_images_frames_per_s": 10 / from_images}  # fmt: skip
 
 
+#: What ``contactlearn bench`` runs, by section name, in order.
+SECTIONS: dict[str, Callable[[], Any]] = {
+    "fit": bench_fit,
+    "fit_time_vs_frames_s": fit_curve,
+    "fit_only_plug_threading_3_modes": lambda: threading_fit_time() or {"skipped": "shared data absent"},
+    "lift": bench_lift,
+    "online": bench_online,
+    "replay": bench_replay,
+    "sim": bench_sim,
+}
+
+
 def run_all(*, on_section: Callable[[str], None] | None = None) -> Result:
-    """Every benchmark, by section (a section that cannot run says why).
+    """Every benchmark of :data:`SECTIONS` (a section that cannot run says why).
 
     ``on_section`` is called with each section's name before it runs (progress).
     """
-    sections: dict[str, Callable[[], Any]] = {
-        "fit": bench_fit,
-        "fit_time_vs_frames_s": fit_curve,
-        "fit_only_plug_threading_3_modes": lambda: threading_fit_time() or {"skipped": "shared data absent"},
-        "lift": bench_lift,
-        "online": bench_online,
-        "replay": bench_replay,
-        "sim": bench_sim,
-    }
     results = {}
-    for name, run in sections.items():
+    for name, run in SECTIONS.items():
         if on_section is not None:
             on_section(name)
         results[name] = run()

@@ -16,13 +16,15 @@ def add(sub: argparse._SubParsersAction) -> None:
 def _run_bench(args: argparse.Namespace) -> None:
     import json
 
-    from ..bench import format_results, run_all
+    from ..bench import SECTIONS, format_results, run_all
 
-    with progress(total=7, unit="section", desc="bench") as bar:
+    with progress(total=len(SECTIONS), unit="section", desc="bench") as bar:
+        started: list[str] = []
 
-        def next_section(name: str) -> None:
-            if bar.n or name != "fit":
+        def next_section(name: str) -> None:  # the previous section is done
+            if started:
                 bar.update(1)
+            started.append(name)
             bar.set_postfix_str(name)
 
         results = run_all(on_section=next_section)
