@@ -176,3 +176,20 @@ def test_chunked_residuals_from_many_threads_are_each_threads_own():
             got = list(pool.map(lambda theta: residual_rows(cls, theta, columns), thetas))
             for a, b in zip(got, expected, strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", CONSTRAINED)
+@pytest.mark.parametrize("exact", [False, True])
+def test_chunked_normal_equations_equal_casadi_summing_all_frames_at_once(name, exact):
+    from contactlearn.constraints.fit import _normal_equations, _NormalSums
+
+    cls = get_constraint(name)
+    rng = np.random.default_rng(3)
+    n = 2 * CHUNK + 5
+    theta = cls.flatten(_random_params(cls, rng))
+    columns = pose_columns(np.stack([_random_pose(rng) for _ in range(n)]))
+    weights = rng.uniform(0.0, 2.0, size=n)
+    whole = _normal_equations(cls, exact).map(n, [True, False, False], [True, True, True])
+    for got, expected in zip(_NormalSums(cls, columns, weights, exact=exact)(theta),
+                             whole(theta, columns, weights[None, :]), strict=True):  # fmt: skip
+        np.testing.assert_allclose(got, np.asarray(expected), rtol=1e-11, atol=1e-12)

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from ..errors import FitError
 from ..geometry import check_poses
 from . import get_constraint
-from .base import Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns, residual_rows
+from .base import CHUNK, Array, Constraint, Params, chi2_quantile, chi_quantile, pose_columns, residual_rows
 from .motion import moves_beyond_noise, spread_and_noise
 
 MIN_FRAMES = 10
@@ -343,15 +343,25 @@ def _model(cls: type[Constraint], known: tuple[str, ...]) -> _Model:
 def _linearize(model: _Model, theta: Array, columns: Array) -> tuple[Array, Array]:
     """Residual rows (N, m) and their Jacobian (N, m, n_free) w.r.t. the fitted parameters."""
     cls, n = model.cls, columns.shape[1]
-    h, J = _theta_jacobian_map(cls, n)(theta, columns)
-    h = np.asarray(h).T
-    J = np.asarray(J).reshape(cls.n_rows, n, cls.n_params()).transpose(1, 0, 2)
+    padded = _padded(columns)
+    chunks = [
+        _theta_jacobian_map(cls)(theta, padded[:, i : i + CHUNK]) for i in range(0, padded.shape[1], CHUNK)
+    ]
+    h = np.concatenate([np.asarray(h) for h, _ in chunks], axis=1)[:, :n].T
+    J = np.concatenate([np.asarray(J) for _, J in chunks], axis=1)
+    J = J.reshape(cls.n_rows, padded.shape[1], cls.n_params())[:, :n].transpose(1, 0, 2)
     return h, J[:, :, model.free_index]
 
 
-@lru_cache(maxsize=32)
-def _theta_jacobian_map(cls: type[Constraint], n: int) -> ca.Function:
-    return _theta_jacobian(cls).map(n)
+@cache
+def _theta_jacobian_map(cls: type[Constraint]) -> ca.Function:
+    """:func:`_theta_jacobian` over :data:`CHUNK` frames (see :func:`_normal_map`)."""
+    return _theta_jacobian(cls).map(CHUNK)
+
+
+def _padded(columns: Array) -> Array:
+    """Pose columns (12, N) filled up to a multiple of :data:`CHUNK` with copies of the first."""
+    return np.concatenate([columns, np.repeat(columns[:, :1], -columns.shape[1] % CHUNK, axis=1)], axis=1)
 
 
 @cache
@@ -529,9 +539,31 @@ def _normal_equations(cls: type[Constraint], exact: bool) -> ca.Function:
 
 
 @lru_cache(maxsize=32)
-def _normal_map(cls: type[Constraint], n: int, exact: bool = False) -> ca.Function:
-    """:func:`_normal_equations` summed over n frames inside CasADi (map with reduction)."""
-    return _normal_equations(cls, exact).map(n, [True, False, False], [True, True, True])
+def _normal_map(cls: type[Constraint], exact: bool = False) -> ca.Function:
+    """:func:`_normal_equations` summed over :data:`CHUNK` frames inside CasADi (map with
+    reduction). One map per type, not per frame count: a map's memory grows with its frames
+    (~25 MB at 66k), and the trimming rounds would each build and keep one."""
+    return _normal_equations(cls, exact).map(CHUNK, [True, False, False], [True, True, True])
+
+
+class _NormalSums:
+    """The weighted normal equations of frames (12, N) with weights (N,), summed :data:`CHUNK`
+    frames at a time; the frames are handed to CasADi once, here."""
+
+    def __init__(self, cls: type[Constraint], columns: Array, weights: Array, *, exact: bool = False) -> None:
+        self._map = _normal_map(cls, exact)
+        columns = _padded(columns)  # the frames added weigh nothing
+        weights = np.concatenate([weights, np.zeros(columns.shape[1] - len(weights))])
+        self._chunks = [(ca.DM(columns[:, i : i + CHUNK]), ca.DM(weights[None, i : i + CHUNK]))
+                        for i in range(0, columns.shape[1], CHUNK)]  # fmt: skip
+
+    def __call__(self, theta: Array) -> tuple[float, Array, Array]:
+        """sum w |h|^2, sum w J^T h (n_params, 1) and the curvature (n_params, n_params)."""
+        cost, grad, curvature = 0.0, 0.0, 0.0
+        for frames, weights in self._chunks:
+            c, g, h = self._map(theta, frames, weights)
+            cost, grad, curvature = cost + float(c), grad + np.asarray(g), curvature + np.asarray(h)
+        return cost, np.asarray(grad), np.asarray(curvature)
 
 
 def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
@@ -544,15 +576,14 @@ def _gauss_newton(model: _Model, theta: Array, columns: Array, weights: Array,
     :func:`_grouped_sums`).
     """
     total = weights.sum()
-    normal = _normal_map(model.cls, columns.shape[1])
+    normal = _NormalSums(model.cls, columns, weights) if grouping is None else None
     free = model.free_index
-    frames, frame_weights = ca.DM(columns), ca.DM(weights[None, :])  # converted once, not per step
 
     def sums(th: Array) -> tuple[float, Array, Array]:
-        if grouping is not None:
+        if normal is None:
             return _grouped_sums(model, th, columns, weights, grouping)
-        cost, grad, hess = normal(th, frames, frame_weights)
-        return float(cost), np.asarray(grad).ravel()[free], np.asarray(hess)[np.ix_(free, free)]
+        cost, grad, hess = normal(th)
+        return float(cost), grad.ravel()[free], hess[np.ix_(free, free)]
 
     def evaluate(th: Array):
         cost, grad, hess = sums(th)
@@ -740,7 +771,7 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
     """
     cls, free = model.cls, model.free_index
     solver = _solver(model)
-    normal = _normal_map(cls, columns.shape[1], exact=True)
+    normal = _NormalSums(cls, columns, weights, exact=True)
     slots = cls.n_rows * ACTIVE_SLOTS
     lbg = np.concatenate([np.full(slots, -np.inf), np.zeros(slots + model.n_eq)])
     ubg = np.concatenate([np.zeros(slots), np.full(slots, np.inf), np.zeros(model.n_eq)])
@@ -749,15 +780,15 @@ def _polish(model: _Model, theta: Array, columns: Array, weights: Array, scale: 
     iterations, stats = previous["iter_count"], dict(previous)
     current = _objective(model, theta, columns, weights, scale)
     for _ in range(MAX_SQP_STEPS):
-        c, b, A = normal(theta, columns, weights[None, :])
+        c, b, A = normal(theta)
         worst = _row_max(cls, theta, columns) * (weights > 0)
         chosen = _active_set(chosen, worst)
         act = np.repeat(columns[:, chosen[:1]], ACTIVE_SLOTS, axis=1)
         act[:, : len(chosen)] = columns[:, chosen]
         mask = np.zeros(ACTIVE_SLOTS)
         mask[: len(chosen)] = 1.0
-        p = np.concatenate([theta, np.asarray(A)[np.ix_(free, free)].ravel(order="F"),
-                            np.asarray(b).ravel()[free], [float(c), weights.sum()],
+        p = np.concatenate([theta, A[np.ix_(free, free)].ravel(order="F"),
+                            b.ravel()[free], [c, weights.sum()],
                             act.ravel(order="F"), mask, [scale]])  # fmt: skip
         x0 = np.r_[np.zeros(len(free)), worst.max() / scale]
         sol = solver(x0=x0, p=p, lbx=lbx, lbg=lbg, ubg=ubg)
