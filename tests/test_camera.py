@@ -66,6 +66,23 @@ def test_depth_at_takes_the_median_of_valid_depths_in_the_window():
     assert np.isnan(depth_at(image, pixels[:, :1], radius=0)[0, 0])  # radius 0: the hole itself
 
 
+def test_depth_at_on_a_small_target_keeps_to_the_target_s_own_surface():
+    """A marker (0.80 m) with a handle in front (0.76 m) over most of the window and the board
+    behind (0.83 m): the median of the window would be the handle's; the marker's is asked."""
+    image = np.full((1, 7, 7), 0.83)
+    image[0, 2:5, 3:5] = 0.80  # the marker, 2 x 3 px, under the keypoint at (3, 3)
+    image[0, 2:5, 2] = 0.76  # the handle's edge, left of it
+    image[0, 4, 3] = 0.0  # a hole
+    pixels = np.array([[[3.0, 3.0], [2.0, 3.0], [3.0, 4.0]]])
+    assert depth_at(image, pixels, radius=1)[0, 0] == pytest.approx(0.80)  # 5 of 8 on the marker
+    depth = depth_at(image, pixels, radius=1, surface_tolerance=0.01)
+    assert depth[0, 0] == pytest.approx(0.80) and depth[0, 1] == pytest.approx(0.76)
+    assert np.isnan(depth[0, 2])  # the keypoint's own pixel has no depth
+    image[0, 2:5, 4] = 0.76  # the handle covers the marker but for its middle column
+    assert depth_at(image, pixels[:, :1], radius=1)[0, 0] == pytest.approx(0.76)
+    assert depth_at(image, pixels[:, :1], radius=1, surface_tolerance=0.01)[0, 0] == pytest.approx(0.80)
+
+
 def test_lifting_exact_views_gives_back_the_keypoints():
     truth = rake_demo(seed=0, noise=0.0).demo
     lifted = lift_keypoints(image_keypoints(truth, _camera()), _camera())

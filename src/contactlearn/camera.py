@@ -308,7 +308,7 @@ def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0
 
 
 def depth_at(
-    depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2, max_spread: float | None = None
+    depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2, surface_tolerance: float | None = None
 ) -> Array:
     """Depth of keypoints read from depth images: the median of the valid depths in a window.
 
@@ -320,9 +320,10 @@ def depth_at(
     depth_images : (N, H, W) [m], aligned to the image the pixels come from
     pixels : (N, K, 2) [px]
     radius : int [px], >= 0
-    max_spread : [m] or None
-        A window whose valid depths span more than this straddles an edge (an object in front
-        of the keypoint, say) and gives NaN: its median would be neither surface.
+    surface_tolerance : [m] or None
+        Only the depths within this of the keypoint's own pixel count, and that pixel must
+        have one: a window on a small target straddles edges (a hand or handle in front, the
+        background behind), and its median over both surfaces would be on neither.
 
     Returns
     -------
@@ -342,11 +343,11 @@ def depth_at(
     frame = np.arange(n)[:, None, None, None]
     window = images[frame, np.clip(rows, 0, height - 1), np.clip(cols, 0, width - 1)]
     with np.errstate(invalid="ignore"):
-        window = np.where(inside & (window > 0.0), window, np.nan).reshape(*uv.shape[:2], -1)
+        window = np.where(inside & (window > 0.0), window, np.nan)  # (N, K, S, S)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN, as documented
-        depth = np.nanmedian(window, axis=-1)
-        if max_spread is not None:
-            spread = np.nanmax(window, axis=-1) - np.nanmin(window, axis=-1)
-            depth = np.where(spread <= max_spread, depth, np.nan)
+        if surface_tolerance is not None:
+            own = window[..., radius, radius]  # (N, K): the keypoint's pixel (NaN: a hole)
+            window = np.where(np.abs(window - own[..., None, None]) <= surface_tolerance, window, np.nan)
+        depth = np.nanmedian(window.reshape(*uv.shape[:2], -1), axis=-1)
     return np.where(on_image, depth, np.nan)

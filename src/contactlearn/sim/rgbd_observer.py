@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..camera import PinholeCamera, camera_looking_at, depth_at
 from ..demonstration import ImageKeypoints
@@ -64,9 +64,10 @@ class RGBDSettings:
     marker_radius : [m] of the keypoint markers
     depth_radius : [px] a detection's depth is the median of a ``2 r + 1`` square window: 1,
         so that the window stays on the marker (4-7 px in radius at 0.5-1 m) even 1-2 px off
-    max_depth_spread : [m] a detection whose depth window spans more than this lies on an
-        edge (the hand in front, partly) and has no depth: 1 cm, well above a marker's own
-        relief in the window (< 1 mm) and the spread of the depth noise (< 5 mm at 1 m)
+    surface_tolerance : [m] only the window's depths within this of the detection's own
+        pixel count (the marker's surface, not the handle or hand beside it): 1 cm, well
+        above a marker's own relief in the window (< 1 mm) and the spread of the depth noise
+        (< 5 mm at 1 m), below the marker's radius
     train : the detector's training settings (``contactlearn.vision.train.TrainSettings``;
         None: its defaults)
     """
@@ -81,7 +82,7 @@ class RGBDSettings:
     mark_noise: float = 1.0
     marker_radius: float = 0.012
     depth_radius: int = 1
-    max_depth_spread: float = 0.01
+    surface_tolerance: float = 0.01
     train: Any = None
     on_progress: Callable[[str], None] | None = field(default=None, compare=False)
 
@@ -117,11 +118,13 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     say = s.on_progress or (lambda text: None)
     rng = np.random.default_rng([seed, 11])
     camera = s.camera(T_camera_in_tcp=T_CAMERA_IN_TCP)
+    plain = record_demonstration(env, seed=seed)
+    T_view = demonstration_view(env, plain.T_object_in_base, plain.t)
     with RGBDRenderer(env, appearance=Appearance.sample(seed, marker_radius=s.marker_radius)) as renderer:
         say(f"collecting {s.views} training views")
-        data, marks = collect_training_set(env, renderer, camera, s, rng)
+        data, marks = collect_training_set(env, renderer, camera, s, rng, facing=T_view[:3, 3])
         say("rendering the demonstration")
-        demo, view = _render_demonstration(env, renderer, camera, seed, s, rng)
+        demo = _render_demonstration(env, renderer, camera, T_view, seed, s, rng)
     say(f"training the detector on {data.n_views} views")
     training = train_detector(data, settings=s.train or TrainSettings(seed=seed))
     say(f"detecting the keypoints in {len(demo.t)} frames")
@@ -152,24 +155,30 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     )
 
 
-def collect_training_set(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng):
-    """The robot's collection views, one of them marked, labelled: (training set, marks)."""
+def collect_training_set(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng,
+                         *, facing: ArrayLike = (0.0, -1.0, 0.0)):  # fmt: skip
+    """The robot's collection views, one of them marked, labelled: (training set, marks).
+
+    The views look at the object from directions about the one to ``facing``, (3,) base [m]
+    (the camera that will watch the demonstration; default: the bench's front, -y)."""
     from ..vision.labels import label_views
     from ..vision.recordings import RGBDRecording
 
-    views = _collect(env, renderer, camera, s, rng)
+    views = _collect(env, renderer, camera, s, rng, facing)
     recording = RGBDRecording(np.arange(s.views) * 0.5, views.rgb, views.depth, camera,
                               T_tcp_in_base=views.T_tcp_in_base, source="simulated wrist camera")  # fmt: skip
     marks = _mark(env, camera, views, s, rng)
     return label_views(recording, camera, marks, marker_radius=s.marker_radius), marks
 
 
-def _collect(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng) -> _Frames:
+def _collect(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng,
+             facing: ArrayLike) -> _Frames:  # fmt: skip
     """The robot's collection views of the object held still at its start pose."""
     obs = env.reset()
     renderer.set_hand(None)
     centre = transform_points(obs.T_object_in_base, env.keypoints_in_object).mean(axis=0)
-    base_azimuth = -np.pi / 2  # the demonstration is seen from -y (workspace_view)
+    toward = np.asarray(facing, dtype=float) - centre
+    base_azimuth = np.arctan2(toward[1], toward[0])
     rgb, depth, clean, tcp = [], [], [], []
     for _ in range(s.views):
         azimuth = base_azimuth + rng.uniform(-1.0, 1.0)
@@ -183,7 +192,7 @@ def _collect(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBD
         aim = centre + rng.uniform(-1, 1, 3) * [0.08, 0.08, 0.04]
         T_camera = camera_looking_at(centre + distance * np.array(direction), aim)
         T_camera = T_camera @ pose_from_rotation_translation(_roll(rng.uniform(-0.35, 0.35)), np.zeros(3))
-        T_tcp = T_camera @ invert_pose(T_CAMERA_IN_TCP)
+        T_tcp = T_camera @ invert_pose(camera.T_camera_in_tcp)
         frame = renderer.render(camera, T_tcp_in_base=T_tcp)
         rgb.append(_colour_noise(frame.rgb, s.colour_noise, rng))
         depth.append(_depth_noise(frame.depth, s.depth_noise, rng))
@@ -235,13 +244,13 @@ class _Demonstration:
     frames: _Frames
 
 
-def _render_demonstration(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, seed: int,
-                          s: RGBDSettings, rng) -> tuple[_Demonstration, PinholeCamera]:  # fmt: skip
+def _render_demonstration(
+    env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, T_camera_in_base: NDArray, seed: int,
+    s: RGBDSettings, rng: np.random.Generator,
+) -> _Demonstration:  # fmt: skip
     """The scripted demonstration (as ``record_demonstration`` plays it for ``seed``), rendered
-    at each frame by the wrist camera held still at the workspace view."""
-    plain = record_demonstration(env, seed=seed)
-    pose = workspace_view(plain.T_object_in_base).T_camera_in_base
-    T_tcp = pose @ invert_pose(T_CAMERA_IN_TCP)
+    at each frame by the wrist camera held still at ``T_camera_in_base`` (4, 4) [m]."""
+    T_tcp = T_camera_in_base @ invert_pose(camera.T_camera_in_tcp)
     rgb, depth, clean, objects, times, labels = [], [], [], [], [], []
 
     def capture(obs: Any) -> None:
@@ -259,7 +268,32 @@ def _render_demonstration(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCa
     n = len(rgb)
     frames = _Frames(np.stack(rgb), np.stack(depth), np.stack(clean), np.broadcast_to(T_tcp, (n, 4, 4)),
                      np.stack(objects))  # fmt: skip
-    return _Demonstration(np.asarray(times), np.asarray(labels), frames), s.camera(T_camera_in_base=pose)
+    return _Demonstration(np.asarray(times), np.asarray(labels), frames)
+
+
+def demonstration_view(env: SimEnv, T_object_in_base: NDArray[np.float64], t: NDArray[np.float64]):
+    """(4, 4) base [m] the wrist camera's pose while it watches the demonstration, held still.
+
+    It is as far from the middle of the object's path, and as high, as
+    :func:`~.demonstrator.workspace_view` (0.81 m, 47.5 deg up), but turned 45 deg about the
+    vertical from the bench's front (-y), away from the side the demonstrator's forearm
+    reaches in from: seen from the front, the rake's handle points at the camera and the hand
+    at its end hides the handle, and the handle the head's middle.
+
+    Parameters
+    ----------
+    env : the scene
+    T_object_in_base : (N, 4, 4) the object's poses during the demonstration [m]
+    t : (N,) [s] their times
+    """
+    forearm = [-hand_pose(env.params, T, time)[0, 0] for T, time in zip(T_object_in_base, t, strict=True)]
+    azimuth = -np.pi / 2 - np.pi / 4 * np.sign(np.mean(forearm))
+    front = workspace_view(T_object_in_base).T_camera_in_base
+    centre = T_object_in_base[:, :3, 3].mean(axis=0)
+    offset = front[:3, 3] - centre
+    reach = np.hypot(offset[0], offset[1])
+    eye = centre + [reach * np.cos(azimuth), reach * np.sin(azimuth), offset[2]]
+    return camera_looking_at(eye, centre)
 
 
 def _lift(camera: PinholeCamera, demo: _Demonstration, pixels: NDArray, s: RGBDSettings):
@@ -267,7 +301,7 @@ def _lift(camera: PinholeCamera, demo: _Demonstration, pixels: NDArray, s: RGBDS
     from ..vision.labels import detected_depth
 
     depth = detected_depth(camera, pixels, demo.frames.depth, marker_radius=s.marker_radius,
-                           depth_radius=s.depth_radius, max_spread=s.max_depth_spread)  # fmt: skip
+                           depth_radius=s.depth_radius, surface_tolerance=s.surface_tolerance)  # fmt: skip
     image = ImageKeypoints(demo.t, pixels, depth, labels=demo.labels, T_tcp_in_base=demo.frames.T_tcp_in_base,
                            source="rendered demonstration")  # fmt: skip
     return image, lift_keypoints(image, camera)

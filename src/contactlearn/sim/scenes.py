@@ -223,6 +223,10 @@ def cable_home_tcp(params: CableSceneParams) -> np.ndarray:
 # --- rake ------------------------------------------------------------------------------------
 
 
+#: (3,) object [m] where the rake's handle leaves the head (the middle of its height).
+HANDLE_START_IN_OBJECT = np.array([0.0, 0.0, 0.02])
+
+
 @dataclass(frozen=True)
 class RakeSceneParams:
     """A rake whose straight head edge rests on a (tilted) table and is pushed against a border.
@@ -304,9 +308,11 @@ class RakeSceneParams:
 
     @property
     def keypoints_in_object(self) -> np.ndarray:
-        """(4, 3) object [m]: three keypoints on the head edge, one on the handle."""
+        """(4, 3) object [m]: three keypoints on the head edge, one on the handle's axis halfway
+        along it (where a marker on the handle is seen from every side)."""
         h = self.edge_half_length * 0.75
-        return np.array([[-h, 0, 0], [0, 0, 0], [h, 0, 0], 0.5 * self.handle_end_in_object])
+        middle = 0.5 * (HANDLE_START_IN_OBJECT + self.handle_end_in_object)
+        return np.array([[-h, 0, 0], [0, 0, 0], [h, 0, 0], middle])
 
     def to_xml(self, decoration: Decoration | None = None) -> str:
         """MJCF of the scene: tilted table with a border, the rake, and the robot (and
@@ -335,8 +341,8 @@ class RakeSceneParams:
             f'size="{self.edge_radius}" {friction} rgba=".6 .3 .1 1"/>'
             f'<geom name="head" type="box" pos="0 0 0.022" size="{L} 0.003 0.018" {NO_COLLISION}'
             ' rgba=".6 .3 .1 1"/>'
-            f'<geom name="handle" type="capsule" fromto="0 0 0.02 {_fmt(handle_end)}" size="0.008"'
-            f' {NO_COLLISION} rgba=".8 .6 .3 1"/>'
+            f'<geom name="handle" type="capsule" fromto="{_fmt(HANDLE_START_IN_OBJECT)} {_fmt(handle_end)}" '
+            f'size="0.008" {NO_COLLISION} rgba=".8 .6 .3 1"/>'
         )
         home = rake_home_tcp(self)
         return robot_xml("rake", world, rake, home, self.T_object_in_tcp, "", decoration)

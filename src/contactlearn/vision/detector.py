@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,7 +43,15 @@ MULTIPLE = 8
 
 
 def import_torch(purpose: str):
-    """The ``torch`` module, or a one-line error saying what needs it and how to get it."""
+    """The ``torch`` module, or a one-line error saying what needs it and how to get it.
+
+    On its first import, OpenMP's idle threads are told to sleep rather than spin
+    (``OMP_WAIT_POLICY=PASSIVE``, unless set): on a CPU shared with other processes, spinning
+    threads starve the ones doing work, and PyTorch on 2 threads ran 2.5-7x slower than on 1
+    (``benchmarks/bench_vision.py``); passive, 2 threads are never slower than 1.
+    """
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     try:
         import torch
     except ImportError:

@@ -187,12 +187,13 @@ def detected_depth(
     *,
     marker_radius: float = 0.0,
     depth_radius: int = 2,
-    max_spread: float | None = None,
+    surface_tolerance: float | None = None,
 ) -> NDArray[np.float64]:
     """(N, K) [m] depth of detected keypoints (N, K, 2) [px] from depth images (N, H, W) [m]:
-    the window median (:func:`~contactlearn.camera.depth_at`; NaN where the window's depths span
-    more than ``max_spread`` [m]), plus ``marker_radius`` along the ray; NaN where there is none."""
-    surface = depth_at(depth_images, pixels, radius=depth_radius, max_spread=max_spread)
+    the window median (:func:`~contactlearn.camera.depth_at`; with ``surface_tolerance`` [m],
+    of the depths on the detection's own surface), plus ``marker_radius`` along the ray; NaN
+    where there is none."""
+    surface = depth_at(depth_images, pixels, radius=depth_radius, surface_tolerance=surface_tolerance)
     return marker_depth(camera, pixels, surface, marker_radius)
 
 
