@@ -63,12 +63,12 @@ def bench_training(*, threads: int | None) -> dict[str, float]:
     from contactlearn.sim import RakeSceneParams, make_env
     from contactlearn.sim.appearance import Appearance
     from contactlearn.sim.render import RGBDRenderer
-    from contactlearn.sim.rgbd_observer import T_CAMERA_IN_TCP, RGBDSettings, collect_training_set
+    from contactlearn.sim.rgbd_observer import RGBDSettings, collect_training_set
     from contactlearn.vision.train import TrainSettings, train_detector
 
     settings = RGBDSettings()
     env = make_env("rake", RakeSceneParams.sample(0), seed=0)
-    camera = settings.camera(T_camera_in_tcp=T_CAMERA_IN_TCP)
+    camera = settings.camera()
     with RGBDRenderer(env, appearance=Appearance.sample(0)) as renderer:
         data, _ = collect_training_set(env, renderer, camera, settings, np.random.default_rng(0))
     result = train_detector(data, settings=TrainSettings(threads=threads))

@@ -22,7 +22,7 @@ from contactlearn.vision.train import TrainSettings  # noqa: E402
 def test_a_small_rgbd_demo_detects_lifts_learns_and_runs(tmp_path):
     # At half the resolution a marker is 2-3 px in radius: its depth is read at the detection's
     # pixel alone (depth_radius 0) so that the window stays on it.
-    settings = RGBDSettings(width=160, height=120, focal=153.75, views=40, depth_radius=0,
+    settings = RGBDSettings(width=160, height=120, views=40, depth_radius=0,
                             train=TrainSettings(steps=250, crop=48, seed=2, threads=1))  # fmt: skip
     try:
         run = run_demo("cable", seed=2, quick=True, observe=rgbd_observer(settings))

@@ -31,18 +31,12 @@ from ..geometry import invert_pose, pose_from_rotation_translation, transform_po
 from .render import RGBDRenderer
 from .robot import CableEnv, SimEnv
 from .scenes import NO_COLLISION, _fmt, _pose_attrs
+from .wrist_camera import WRIST_CAMERA
 
 Array = NDArray[np.float64]
 
 #: The board: 10 x 7 squares of 25 mm (one even, one odd count: its ends are told apart).
 BOARD = Board("checkerboard", 10, 7, 0.025)
-#: The wrist camera's true hand-eye: on a bracket 6 cm beside the flange and 3 cm down the tool
-#: axis, turned 90° about it and tilted 20° towards it.
-T_CAMERA_IN_TCP = pose_from_rotation_translation(
-    Rotation.from_euler("xyz", [-20.0, 0.0, 90.0], degrees=True).as_matrix(), [0.0, 0.06, 0.03]
-)
-#: A RealSense-like colour stream, its principal point off the image centre, and the hand-eye.
-WRIST_CAMERA = PinholeCamera(615.0, 613.0, 322.4, 241.7, 640, 480, T_camera_in_tcp=T_CAMERA_IN_TCP)
 #: What the robot's reported TCP poses are off by: [m] per axis, [rad] per axis.
 POSITION_NOISE = 1e-4
 ROTATION_NOISE = np.radians(0.01)

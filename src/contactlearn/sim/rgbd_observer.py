@@ -41,10 +41,7 @@ from .demonstrator import SimDemonstration, record_demonstration, workspace_view
 from .observe import Observed, Observer
 from .render import RGBDRenderer
 from .robot import SimEnv
-
-#: A RealSense-like wrist camera in the TCP frame: 6 cm beside and 3 cm behind the flange,
-#: looking along the tool axis (the optical frame's axes are the TCP's).
-T_CAMERA_IN_TCP = pose_from_rotation_translation(np.eye(3), [0.0, -0.06, -0.03])
+from .wrist_camera import wrist_camera
 
 
 @dataclass(frozen=True)
@@ -53,8 +50,8 @@ class RGBDSettings:
 
     Attributes
     ----------
-    width, height : [px] the images (a RealSense colour stream at 320 x 240)
-    focal : [px] focal length (307.5 px: 55 deg horizontal field of view)
+    width, height : [px] the images: the wrist camera (:data:`~.wrist_camera.WRIST_CAMERA`)
+        streaming at 320 x 240
     views : training views the robot collects
     distance : [m] range of the camera's distance to the object in the collected views
     depth_noise : [m] standard deviation of the depth at 1 m, growing with its square; depth
@@ -74,7 +71,6 @@ class RGBDSettings:
 
     width: int = 320
     height: int = 240
-    focal: float = 307.5
     views: int = 240
     distance: tuple[float, float] = (0.5, 1.0)
     depth_noise: float = 0.002
@@ -86,9 +82,9 @@ class RGBDSettings:
     train: Any = None
     on_progress: Callable[[str], None] | None = field(default=None, compare=False)
 
-    def camera(self, **poses: Any) -> PinholeCamera:
-        cx, cy = (self.width - 1) / 2, (self.height - 1) / 2
-        return PinholeCamera(self.focal, self.focal, cx, cy, self.width, self.height, **poses)
+    def camera(self) -> PinholeCamera:
+        """The wrist camera streaming at ``width`` x ``height``, with its hand-eye."""
+        return wrist_camera(self.width, self.height)
 
 
 def rgbd_observer(settings: RGBDSettings | None = None) -> Observer:
@@ -117,7 +113,7 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
 
     say = s.on_progress or (lambda text: None)
     rng = np.random.default_rng([seed, 11])
-    camera = s.camera(T_camera_in_tcp=T_CAMERA_IN_TCP)
+    camera = s.camera()
     plain = record_demonstration(env, seed=seed)
     T_view = demonstration_view(env, plain.T_object_in_base, plain.t)
     with RGBDRenderer(env, appearance=Appearance.sample(seed, marker_radius=s.marker_radius)) as renderer:
