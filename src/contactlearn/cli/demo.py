@@ -52,6 +52,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="with --camera rgbd: training views the robot collects (default: 240)",
     )
+    p.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="with --camera rgbd: calibrate the wrist camera first (intrinsics and hand-eye from "
+        "rendered board images) and label and lift with the calibrated camera, not the true one",
+    )
     p.set_defaults(run=_run_demo)
 
 
@@ -60,6 +66,7 @@ def _run_demo(args: argparse.Namespace) -> None:
     import json
     import time
 
+    from ..errors import ContactLearnError
     from ..fileio import write_text_atomic
     from ..report import write_demo_report
     from ..sim.demo_run import progress_total, run_demo
@@ -72,6 +79,9 @@ def _run_demo(args: argparse.Namespace) -> None:
     import_mujoco()  # a missing [sim] extra is said before the progress bar starts
     out = check_output_folder(args.output, flag="-o")
     start = time.perf_counter()
+    if args.calibrate and args.camera != "rgbd":
+        msg = "--calibrate needs --camera rgbd: only the rendered camera is calibrated"
+        raise ContactLearnError(msg)
     observe = (
         _observer(args)
         if args.camera == "rgbd"
@@ -121,7 +131,7 @@ def _observer(args: argparse.Namespace):
     train = TrainSettings(seed=args.seed)
     if args.train_steps is not None:
         train = replace(train, steps=args.train_steps)
-    settings = RGBDSettings(train=train, on_progress=say)
+    settings = RGBDSettings(train=train, calibrate=args.calibrate, on_progress=say)
     if args.views is not None:
         settings = replace(settings, views=args.views)
     return rgbd_observer(settings)

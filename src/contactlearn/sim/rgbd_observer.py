@@ -37,6 +37,7 @@ from ..demonstration import ImageKeypoints
 from ..geometry import invert_pose, pose_from_rotation_translation, transform_points
 from ..keypoints import lift_keypoints
 from .appearance import Appearance, hand_pose
+from .calibration import calibrated_camera
 from .demonstrator import SimDemonstration, record_demonstration, workspace_view
 from .observe import Observed, Observer
 from .render import RGBDRenderer
@@ -67,6 +68,8 @@ class RGBDSettings:
         (< 5 mm at 1 m), below the marker's radius
     train : the detector's training settings (``contactlearn.vision.train.TrainSettings``;
         None: its defaults)
+    calibrate : calibrate the wrist camera first (:func:`~.calibration.calibrated_camera`)
+        and label and lift with the calibrated camera (the true one renders); off: the true one
     """
 
     width: int = 320
@@ -80,6 +83,7 @@ class RGBDSettings:
     depth_radius: int = 1
     surface_tolerance: float = 0.01
     train: Any = None
+    calibrate: bool = False
     on_progress: Callable[[str], None] | None = field(default=None, compare=False)
 
     def camera(self) -> PinholeCamera:
@@ -113,14 +117,20 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
 
     say = s.on_progress or (lambda text: None)
     rng = np.random.default_rng([seed, 11])
-    camera = s.camera()
+    truth_camera = s.camera()
+    camera, calibration = truth_camera, None
+    if s.calibrate:
+        say("calibrating the wrist camera")
+        camera, calibration = calibrated_camera(env, truth_camera, seed=seed)
     plain = record_demonstration(env, seed=seed)
     T_view = demonstration_view(env, plain.T_object_in_base, plain.t)
     with RGBDRenderer(env, appearance=Appearance.sample(seed, marker_radius=s.marker_radius)) as renderer:
         say(f"collecting {s.views} training views")
-        data, marks = collect_training_set(env, renderer, camera, s, rng, facing=T_view[:3, 3])
+        data, marks = collect_training_set(
+            env, renderer, truth_camera, s, rng, facing=T_view[:3, 3], known=camera
+        )
         say("rendering the demonstration")
-        demo = _render_demonstration(env, renderer, camera, T_view, seed, s, rng)
+        demo = _render_demonstration(env, renderer, truth_camera, T_view, seed, s, rng)
     say(f"training the detector on {data.n_views} views")
     training = train_detector(data, settings=s.train or TrainSettings(seed=seed))
     say(f"detecting the keypoints in {len(demo.t)} frames")
@@ -128,8 +138,10 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     pixels, confidence = training.detector.detect(demo.frames.rgb)
     detect_seconds = time.perf_counter() - start
     image, lifted = _lift(camera, demo, pixels, s)
-    truth, visible = _truth(env, camera, demo.frames, s.marker_radius)
+    truth, visible = _truth(env, truth_camera, demo.frames, s.marker_radius)
     metrics = _metrics(env, demo, pixels, truth, visible, lifted, training, detect_seconds)
+    if calibration is not None:
+        metrics["calibration"] = calibration.errors
     kept = lifted.kept
     recording_3d = SimDemonstration(
         t=demo.t[kept],
@@ -151,20 +163,25 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     )
 
 
-def collect_training_set(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng,
-                         *, facing: ArrayLike = (0.0, -1.0, 0.0)):  # fmt: skip
+def collect_training_set(
+    env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng: np.random.Generator,
+    *, facing: ArrayLike = (0.0, -1.0, 0.0), known: PinholeCamera | None = None,
+):  # fmt: skip
     """The robot's collection views, one of them marked, labelled: (training set, marks).
 
     The views look at the object from directions about the one to ``facing``, (3,) base [m]
-    (the camera that will watch the demonstration; default: the bench's front, -y)."""
+    (the camera that will watch the demonstration; default: the bench's front, -y).
+    ``camera`` is the true one, which renders the views; ``known`` the camera as the robot
+    knows it (calibrated), which labels them (default: the true one)."""
     from ..vision.labels import label_views
     from ..vision.recordings import RGBDRecording
 
+    known = known or camera
     views = _collect(env, renderer, camera, s, rng, facing)
-    recording = RGBDRecording(np.arange(s.views) * 0.5, views.rgb, views.depth, camera,
+    recording = RGBDRecording(np.arange(s.views) * 0.5, views.rgb, views.depth, known,
                               T_tcp_in_base=views.T_tcp_in_base, source="simulated wrist camera")  # fmt: skip
     marks = _mark(env, camera, views, s, rng)
-    return label_views(recording, camera, marks, marker_radius=s.marker_radius), marks
+    return label_views(recording, known, marks, marker_radius=s.marker_radius), marks
 
 
 def _collect(env: SimEnv, renderer: RGBDRenderer, camera: PinholeCamera, s: RGBDSettings, rng,
