@@ -3,8 +3,6 @@ through a pose set, calibrated, against the scene's true intrinsics and hand-eye
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -16,8 +14,6 @@ pytest.importorskip("cv2")
 from contactlearn.sim import CableSceneParams, RakeSceneParams, make_env  # noqa: E402
 from contactlearn.sim.calibration import (  # noqa: E402
     BOARD,
-    WRIST_CAMERA,
-    calibrated_camera,
     corners_seen,
     record_calibration_views,
     simulate_calibration,
@@ -37,18 +33,6 @@ def _rendering_or_skip(run):
 def cable_run():
     env = make_env("cable", CableSceneParams.sample(11), seed=11)
     return _rendering_or_skip(lambda: simulate_calibration(env, n_poses=20, seed=11, bootstrap=20))
-
-
-def test_the_robot_then_knows_its_camera_as_calibrated():
-    env = make_env("rake", RakeSceneParams.sample(5), seed=5)
-    truth = replace(WRIST_CAMERA, width=320, height=240, fx=307.5, fy=306.5, cx=161.2, cy=120.9)
-    believed, run = _rendering_or_skip(lambda: calibrated_camera(env, truth, n_poses=20, seed=5))
-    found = run.calibration.camera
-    assert (believed.width, believed.height) == (320, 240) and believed.fx == found.fx
-    assert np.array_equal(believed.T_camera_in_tcp, found.T_camera_in_tcp)
-    # at 320 x 240 (half the pixels per degree, the principal point ~1 px loose) 0.04-0.31 deg and
-    # 0.2-0.73 mm over 12 runs of both scenes
-    assert run.errors["hand_eye_rotation_deg"] < 0.5 and run.errors["hand_eye_translation_mm"] < 1.5
 
 
 def test_rendered_views_calibrate_to_the_scenes_truth(cable_run):

@@ -1,5 +1,6 @@
-"""``demo --camera rgbd`` end to end, small: 160 x 120 images, 40 views, a short training and the
-quick closed loop (the full-size numbers are benchmarks/bench_vision.py's)."""
+"""``demo --camera rgbd --calibrate`` end to end, small: the wrist camera calibrated from rendered
+board views, 160 x 120 images, 40 views, a short training and the quick closed loop (the
+full-size numbers are benchmarks/bench_vision.py's)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ pytest.importorskip("mujoco")
 pytest.importorskip("torch")
 pytest.importorskip("cv2")
 
+from contactlearn.camera import PinholeCamera  # noqa: E402
 from contactlearn.sim.demo_run import run_demo  # noqa: E402
 from contactlearn.sim.results import metrics_document  # noqa: E402
 from contactlearn.sim.rgbd_observer import RGBDSettings, rgbd_observer  # noqa: E402
@@ -19,10 +21,10 @@ from contactlearn.vision.train import TrainSettings  # noqa: E402
 
 
 @pytest.mark.slow
-def test_a_small_rgbd_demo_detects_lifts_learns_and_runs(tmp_path):
+def test_a_small_rgbd_demo_calibrates_detects_lifts_learns_and_runs(tmp_path):
     # At half the resolution a marker is 2-3 px in radius: its depth is read at the detection's
     # pixel alone (depth_radius 0) so that the window stays on it.
-    settings = RGBDSettings(width=160, height=120, views=40, depth_radius=0,
+    settings = RGBDSettings(width=160, height=120, views=40, depth_radius=0, calibrate=True,
                             train=TrainSettings(steps=250, crop=48, seed=2, threads=1))  # fmt: skip
     try:
         run = run_demo("cable", seed=2, quick=True, observe=rgbd_observer(settings))
@@ -38,7 +40,18 @@ def test_a_small_rgbd_demo_detects_lifts_learns_and_runs(tmp_path):
     assert document["keypoint_error_px_median"] < 3.0
     assert document["frames_dropped_fraction"] < 0.6
     assert document["observation"].startswith("rendered RGB-D camera")
+    # The robot labels and lifts through the camera as it calibrated it (the truth only renders).
+    # The board's squares are ~8 px at 160 x 120, too coarse for the issue's 0.1 deg and 1 mm
+    # (tests/test_calibration_sim.py checks those at full size): a sanity bound only here.
+    calibration = document["calibration"]
+    assert calibration["rms_px"] < 0.3
+    assert calibration["hand_eye_rotation_deg"] < 1.0 and calibration["hand_eye_translation_mm"] < 10.0
     files = run.observed.save(tmp_path)
+    saved, truth = PinholeCamera.load(tmp_path / "camera.json"), settings.camera()
+    assert (saved.width, saved.height) == (160, 120)
+    assert saved.fx - truth.fx == pytest.approx(calibration["fx_px"])
+    moved = np.linalg.norm(saved.T_camera_in_tcp[:3, 3] - truth.T_camera_in_tcp[:3, 3])
+    assert 1e3 * moved == pytest.approx(calibration["hand_eye_translation_mm"])
     assert json.loads((tmp_path / "detector.json").read_text())["input_size"] == [160, 120]
     assert {"keypoints.npz", "camera.json", "detector.pt", "marks.json"} <= set(files)
     captions = [caption for caption, _ in run.observed.figures(tmp_path)]
