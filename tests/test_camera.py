@@ -83,6 +83,24 @@ def test_depth_at_on_a_small_target_keeps_to_the_target_s_own_surface():
     assert depth_at(image, pixels[:, :1], radius=1, surface_tolerance=0.01)[0, 0] == pytest.approx(0.80)
 
 
+def test_depth_at_gives_none_where_the_window_straddles_two_surfaces():
+    """A marker (0.80 m) with a finger in front (0.72 m) over part of the window and the bench
+    behind (0.83 m): whether the window's median or its middle pixel lands on the finger or on
+    the marker is chance, so a window spanning more than max_spread gives none."""
+    image = np.full((1, 9, 9), 0.83)
+    image[0, 2:7, 2:7] = 0.80  # the marker, 5 x 5 px
+    image[0, 1:4, 1:5] = 0.72  # a finger over its upper left
+    image[0, 5, 5] = 0.0  # a hole, ignored
+    pixels = np.array([[[4.0, 4.0], [3.0, 3.0], [5.0, 5.0], [2.0, 2.0]]])
+    assert depth_at(image, pixels, radius=1)[0, 1] == pytest.approx(0.72)  # the finger's
+    gated = depth_at(image, pixels, radius=1, max_spread=0.01)
+    assert gated[0, 2] == pytest.approx(0.80)  # on the marker alone (the hole ignored)
+    assert np.isnan(gated[0, [0, 1]]).all() and gated[0, 3] == pytest.approx(0.72)  # all finger
+    both = depth_at(image, pixels, radius=1, surface_tolerance=0.01, max_spread=0.01)
+    assert np.isnan(both[0, :3]).all() and both[0, 3] == pytest.approx(0.72)  # (5, 5): a hole
+    assert depth_at(image, pixels, radius=1, max_spread=0.1)[0, 1] == pytest.approx(0.72)
+
+
 def test_lifting_exact_views_gives_back_the_keypoints():
     truth = rake_demo(seed=0, noise=0.0).demo
     lifted = lift_keypoints(image_keypoints(truth, _camera()), _camera())

@@ -11,7 +11,7 @@ import pytest
 from contactlearn.camera import PinholeCamera, camera_looking_at
 from contactlearn.errors import DemoFormatError
 from contactlearn.geometry import invert_pose, transform_points
-from contactlearn.vision.labels import Marks, TrainingSet, label_views, marker_depth
+from contactlearn.vision.labels import Marks, TrainingSet, label_views, marker_depth, off_track
 from contactlearn.vision.recordings import RGBDRecording
 
 W, H = 160, 120
@@ -118,3 +118,22 @@ def test_marks_round_trip_and_bad_marks_are_one_line(tmp_path):
         label_views(
             recording, camera, Marks(("a", "b", "c"), {1: np.vstack([pixels[1, :2], [np.nan, np.nan]])})
         )
+
+
+def test_detections_fooled_far_off_the_path_are_told_from_a_fast_path():
+    """A keypoint swept at up to 1.2 m/s (25 Hz, with 3 mm noise); a burst of 5 frames fooled
+    1 m off (a corner of the image) and one 0.6 m off: those, and only those, are off the track;
+    one 0.3 m off is within 2 m/s x 0.25 s. Each keypoint has its own path; a frame without a
+    detection (NaN) is none."""
+    rng = np.random.default_rng(4)
+    t = np.arange(200) / 25.0
+    path = np.column_stack([0.3 * np.sin(4 * t), 0.1 * t, 0.6 + 0.02 * np.cos(t)])  # <= 1.2 m/s
+    points = np.stack([path, path[::-1] + [0.2, 0.0, 0.0]], axis=1) + rng.normal(0, 0.003, (200, 2, 3))
+    fooled = np.zeros((200, 2), dtype=bool)
+    fooled[60:65, 0] = fooled[150, 1] = True
+    points[60:65, 0] += [1.0, 0.0, 0.0]
+    points[150, 1] += [0.0, 0.0, 0.6]
+    points[30, 1] += [0.0, 0.0, 0.3]
+    points[100, 0] = np.nan
+    assert np.array_equal(off_track(t, points), fooled)
+    assert not off_track(t, points, max_speed=10.0).any()  # 10 m/s: 2.5 m in 0.25 s

@@ -308,7 +308,12 @@ def camera_looking_at(eye: ArrayLike, target: ArrayLike, *, up: ArrayLike = (0.0
 
 
 def depth_at(
-    depth_images: ArrayLike, pixels: ArrayLike, *, radius: int = 2, surface_tolerance: float | None = None
+    depth_images: ArrayLike,
+    pixels: ArrayLike,
+    *,
+    radius: int = 2,
+    surface_tolerance: float | None = None,
+    max_spread: float | None = None,
 ) -> Array:
     """Depth of keypoints read from depth images: the median of the valid depths in a window.
 
@@ -324,6 +329,10 @@ def depth_at(
         Only the depths within this of the keypoint's own pixel count, and that pixel must
         have one: a window on a small target straddles edges (a hand or handle in front, the
         background behind), and its median over both surfaces would be on neither.
+    max_spread : [m] or None
+        A window whose valid depths span more than this gives NaN: it straddles an edge, and
+        where the target is partly hidden (a finger in front) its own pixel may be on either
+        surface. For a target nothing else checks (a lone keypoint, no rigid fit to fail).
 
     Returns
     -------
@@ -346,8 +355,11 @@ def depth_at(
         window = np.where(inside & (window > 0.0), window, np.nan)  # (N, K, S, S)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN, as documented
+        spread = np.nanmax(window, axis=(-2, -1)) - np.nanmin(window, axis=(-2, -1))
         if surface_tolerance is not None:
             own = window[..., radius, radius]  # (N, K): the keypoint's pixel (NaN: a hole)
             window = np.where(np.abs(window - own[..., None, None]) <= surface_tolerance, window, np.nan)
         depth = np.nanmedian(window.reshape(*uv.shape[:2], -1), axis=-1)
+        if max_spread is not None:
+            depth[spread > max_spread] = np.nan
     return np.where(on_image, depth, np.nan)

@@ -66,6 +66,13 @@ class RGBDSettings:
         pixel count (the marker's surface, not the handle or hand beside it): 1 cm, well
         above a marker's own relief in the window (< 1 mm) and the spread of the depth noise
         (< 5 mm at 1 m), below the marker's radius
+    depth_spread : [m] a lone keypoint (an object with fewer than 3, which no rigid fit checks)
+        whose depth window spans more than this gets no depth: the marker partly behind a
+        finger, whose own pixel may be on the finger (8 cm in front); 1 cm, as above. Three or
+        more keypoints keep it: a wrong depth fails the rigid fit (3 mm), and the window on a
+        marker at the rake head's edge spans the table behind on most frames
+    max_speed : [m/s] a detection farther off its keypoint's path than an object moves at this
+        speed in 0.25 s gets no depth (:func:`~contactlearn.vision.labels.off_track`)
     train : the detector's training settings (``contactlearn.vision.train.TrainSettings``;
         None: its defaults)
     calibrate : calibrate the wrist camera first (:func:`~.calibration.calibrated_camera`)
@@ -82,6 +89,8 @@ class RGBDSettings:
     marker_radius: float = 0.012
     depth_radius: int = 1
     surface_tolerance: float = 0.01
+    depth_spread: float = 0.01
+    max_speed: float = 2.0
     train: Any = None
     calibrate: bool = False
     on_progress: Callable[[str], None] | None = field(default=None, compare=False)
@@ -311,10 +320,15 @@ def demonstration_view(env: SimEnv, T_object_in_base: NDArray[np.float64], t: ND
 
 def _lift(camera: PinholeCamera, demo: _Demonstration, pixels: NDArray, s: RGBDSettings):
     """Detections + depth images -> what ``lift`` reads, and the lifted keypoints."""
-    from ..vision.labels import detected_depth
+    from ..vision.labels import detected_depth, off_track
 
+    lone = pixels.shape[1] < 3
     depth = detected_depth(camera, pixels, demo.frames.depth, marker_radius=s.marker_radius,
-                           depth_radius=s.depth_radius, surface_tolerance=s.surface_tolerance)  # fmt: skip
+                           depth_radius=s.depth_radius, surface_tolerance=s.surface_tolerance,
+                           max_spread=s.depth_spread if lone else None)  # fmt: skip
+    T_camera = demo.frames.T_tcp_in_base @ camera.T_camera_in_tcp
+    points = transform_points(T_camera[:, None], camera.lift(pixels, depth))
+    depth[off_track(demo.t, points, max_speed=s.max_speed)] = np.nan
     image = ImageKeypoints(demo.t, pixels, depth, labels=demo.labels, T_tcp_in_base=demo.frames.T_tcp_in_base,
                            source="rendered demonstration")  # fmt: skip
     return image, lift_keypoints(image, camera)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,13 +189,45 @@ def detected_depth(
     marker_radius: float = 0.0,
     depth_radius: int = 2,
     surface_tolerance: float | None = None,
+    max_spread: float | None = None,
 ) -> NDArray[np.float64]:
     """(N, K) [m] depth of detected keypoints (N, K, 2) [px] from depth images (N, H, W) [m]:
     the window median (:func:`~contactlearn.camera.depth_at`; with ``surface_tolerance`` [m],
-    of the depths on the detection's own surface), plus ``marker_radius`` along the ray; NaN
-    where there is none."""
-    surface = depth_at(depth_images, pixels, radius=depth_radius, surface_tolerance=surface_tolerance)
+    of the depths on the detection's own surface; NaN where the window spans more than
+    ``max_spread`` [m]), plus ``marker_radius`` along the ray; NaN where there is none."""
+    surface = depth_at(depth_images, pixels, radius=depth_radius, surface_tolerance=surface_tolerance,
+                       max_spread=max_spread)  # fmt: skip
     return marker_depth(camera, pixels, surface, marker_radius)
+
+
+def off_track(
+    t: NDArray[np.float64], points: NDArray[np.float64], *, max_speed: float = 2.0, window: float = 0.25
+) -> NDArray[np.bool_]:
+    """(N, K) which detections lie where the keypoint cannot be: farther than ``max_speed``
+    [m/s] x ``window`` [s] from the median of its own positions within ``window`` of the frame.
+
+    A detector fooled by something else while the keypoint is hidden (a corner of the image, a
+    patch of the same colour) puts it far off its path for a few frames; the median over
+    ``2 window`` holds the path as long as fewer than half its frames are fooled.
+
+    Parameters
+    ----------
+    t : (N,) [s] increasing
+    points : (N, K, 3) [m] the lifted detections, any one frame (NaN: none)
+    max_speed : [m/s] faster than a demonstrator moves an object (hand speeds in careful
+        manipulation stay below ~1.5 m/s)
+    window : [s] half the window
+    """
+    t = np.asarray(t, dtype=float)
+    points = np.asarray(points, dtype=float)
+    start, stop = np.searchsorted(t, t - window), np.searchsorted(t, t + window, side="right")
+    median = np.full_like(points, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a window without a detection: NaN
+        for i, (a, b) in enumerate(zip(start, stop, strict=True)):
+            median[i] = np.nanmedian(points[a:b], axis=0)
+    with np.errstate(invalid="ignore"):
+        return np.linalg.norm(points - median, axis=-1) > max_speed * window
 
 
 def keypoints_from_marks(
