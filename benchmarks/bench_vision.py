@@ -17,12 +17,12 @@ import argparse
 import contextlib
 import io
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from contactlearn.bench import bench_detection
 
 KEYS = (
     "keypoint_error_px_median",
@@ -37,25 +37,6 @@ KEYS = (
     "plane_normal_error_deg",
     "wall_s",
 )
-
-
-def bench_detection(*, threads: int, frames: int = 96, repeats: int = 3, keypoints: int = 4) -> float:
-    """Median frames/s of the default net on 320 x 240 frames, batches of 16."""
-    import torch
-
-    from contactlearn.vision.detector import KeypointDetector, build_net
-
-    torch.set_num_threads(threads)
-    torch.manual_seed(0)
-    detector = KeypointDetector(build_net(keypoints), tuple(f"kp{i}" for i in range(keypoints)), (320, 240))
-    images = np.random.default_rng(0).integers(0, 256, (frames, 240, 320, 3), dtype=np.uint8)
-    detector.detect(images[:16])
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        detector.detect(images, batch_size=16)
-        rates.append(frames / (time.perf_counter() - start))
-    return statistics.median(rates)
 
 
 def bench_training(*, threads: int | None) -> dict[str, float]:

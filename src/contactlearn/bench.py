@@ -355,6 +355,36 @@ def bench_lift(*, repeats: int = 5) -> dict[str, float]:
             "depth_images_frames_per_s": 10 / from_images}  # fmt: skip
 
 
+def bench_detection(*, threads: int, frames: int = 96, repeats: int = 3, keypoints: int = 4) -> float:
+    """Median frames/s of the default keypoint detector's net (untrained: the same arithmetic)
+    on 320 x 240 frames, batches of 16, on ``threads`` CPU threads."""
+    from .vision.detector import KeypointDetector, build_net, import_torch
+
+    torch = import_torch("the detection benchmark")
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    detector = KeypointDetector(build_net(keypoints), tuple(f"kp{i}" for i in range(keypoints)), (320, 240))
+    images = np.random.default_rng(0).integers(0, 256, (frames, 240, 320, 3), dtype=np.uint8)
+    return frames / median_time(lambda: detector.detect(images, batch_size=16), repeats=repeats)
+
+
+def bench_vision() -> dict[str, float | str]:
+    """Keypoint detection at 320 x 240 on 1 and 2 threads (the ``[vision]`` extra); training
+    and the whole ``demo --camera rgbd`` take minutes: ``benchmarks/bench_vision.py``."""
+    from .errors import ContactLearnError
+    from .vision.detector import import_torch
+
+    try:
+        torch = import_torch("the detection benchmark")
+    except ContactLearnError:
+        return {"skipped": "PyTorch absent (the [vision] extra)"}
+    threads = torch.get_num_threads()
+    try:
+        return {f"detect_frames_per_s_{n}_threads": bench_detection(threads=n) for n in (1, 2)}
+    finally:
+        torch.set_num_threads(threads)
+
+
 def run_all(*, on_section: Callable[[str], None] | None = None) -> Result:
     """Every benchmark, by section (a section that cannot run says why).
 
@@ -368,6 +398,7 @@ def run_all(*, on_section: Callable[[str], None] | None = None) -> Result:
         "online": bench_online,
         "replay": bench_replay,
         "sim": bench_sim,
+        "vision": bench_vision,
     }
     results = {}
     for name, run in sections.items():

@@ -18,7 +18,7 @@ def _run_bench(args: argparse.Namespace) -> None:
 
     from ..bench import format_results, run_all
 
-    with progress(total=7, unit="section", desc="bench") as bar:
+    with progress(total=8, unit="section", desc="bench") as bar:
 
         def next_section(name: str) -> None:
             if bar.n or name != "fit":
