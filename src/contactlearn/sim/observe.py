@@ -3,7 +3,7 @@
 An observer plays the scene's scripted demonstration and turns what it saw into keypoints in
 the base frame: :func:`keypoint_observer` adds noise to the true 3-D keypoints or sees them
 through a pinhole RGB-D camera (:class:`~.demonstrator.CameraSettings`); the rendered-camera
-observer of :mod:`contactlearn.vision.sim_stage` renders images, trains a keypoint detector and
+observer of :mod:`.rgbd_observer` renders images, trains a keypoint detector and
 detects them. Each returns an :class:`Observed`: the recording (with the truth per frame), its
 own metrics for ``metrics.json``, the files it writes beside the model and the figures it adds to
 the report.
