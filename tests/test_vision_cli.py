@@ -81,3 +81,11 @@ def test_bad_vision_input_is_one_line(folder: Path, capsys):
                  str(folder / "camera.json"), "-o", str(folder / "set.npz")]) == 1  # fmt: skip
     assert "expected 'contactlearn.marks'" in capsys.readouterr().err
     assert not (folder / "set.npz").exists() and not (folder / "k.npz").exists()
+
+
+def test_calibrate_without_the_rendered_camera_is_one_line(tmp_path: Path, capsys):
+    out = tmp_path / "out"
+    assert main(["demo", "--task", "cable", "--calibrate", "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --calibrate needs --camera rgbd: only the rendered camera is calibrated"]
+    assert not out.exists()

@@ -76,12 +76,12 @@ def _run_demo(args: argparse.Namespace) -> None:
     from ..sim.robot import import_mujoco
     from ..sim.scenes import TIMESTEP
 
-    import_mujoco()  # a missing [sim] extra is said before the progress bar starts
-    out = check_output_folder(args.output, flag="-o")
-    start = time.perf_counter()
     if args.calibrate and args.camera != "rgbd":
         msg = "--calibrate needs --camera rgbd: only the rendered camera is calibrated"
         raise ContactLearnError(msg)
+    import_mujoco()  # a missing [sim] extra is said before the progress bar starts
+    out = check_output_folder(args.output, flag="-o")
+    start = time.perf_counter()
     observe = (
         _observer(args)
         if args.camera == "rgbd"
