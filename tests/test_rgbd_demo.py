@@ -40,16 +40,15 @@ def test_a_small_rgbd_demo_calibrates_detects_lifts_learns_and_runs(tmp_path):
     assert document["keypoint_error_px_median"] < 3.0
     assert document["frames_dropped_fraction"] < 0.6
     assert document["observation"].startswith("rendered RGB-D camera")
-    # The robot labels and lifts through the camera as it calibrated it (the truth only renders).
-    # The board's squares are ~8 px at 160 x 120, too coarse for the 0.1 deg and 1 mm
-    # (tests/test_calibration_sim.py checks those at full size): a sanity bound only here.
+    # The robot labels and lifts through the camera as it calibrated it at the sensor's 640 x 480
+    # (the truth only renders); 20 views: 0.03-0.10 deg and 0.2-0.9 mm in benchmarks.
     calibration = document["calibration"]
     assert calibration["rms_px"] < 0.3
-    assert calibration["hand_eye_rotation_deg"] < 1.0 and calibration["hand_eye_translation_mm"] < 10.0
+    assert calibration["hand_eye_rotation_deg"] < 0.2 and calibration["hand_eye_translation_mm"] < 2.0
     files = run.observed.save(tmp_path)
     saved, truth = PinholeCamera.load(tmp_path / "camera.json"), settings.camera()
     assert (saved.width, saved.height) == (160, 120)
-    assert saved.fx - truth.fx == pytest.approx(calibration["fx_px"])
+    assert saved.fx - truth.fx == pytest.approx(calibration["fx_px"] / 4)  # 640 -> 160 px
     moved = np.linalg.norm(saved.T_camera_in_tcp[:3, 3] - truth.T_camera_in_tcp[:3, 3])
     assert 1e3 * moved == pytest.approx(calibration["hand_eye_translation_mm"])
     assert json.loads((tmp_path / "detector.json").read_text())["input_size"] == [160, 120]

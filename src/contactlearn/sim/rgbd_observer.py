@@ -42,7 +42,7 @@ from .demonstrator import SimDemonstration, record_demonstration, workspace_view
 from .observe import Observed, Observer
 from .render import RGBDRenderer
 from .robot import SimEnv
-from .wrist_camera import wrist_camera
+from .wrist_camera import streaming, wrist_camera
 
 
 @dataclass(frozen=True)
@@ -75,8 +75,9 @@ class RGBDSettings:
         speed in 0.25 s gets no depth (:func:`~contactlearn.vision.labels.off_track`)
     train : the detector's training settings (``contactlearn.vision.train.TrainSettings``;
         None: its defaults)
-    calibrate : calibrate the wrist camera first (:func:`~.calibration.calibrated_camera`)
-        and label and lift with the calibrated camera (the true one renders); off: the true one
+    calibrate : calibrate the wrist camera first (:func:`~.calibration.calibrated_camera`, at
+        the sensor's full 640 x 480, then streaming ``width`` x ``height``) and label and lift
+        with the calibrated camera (the true one renders); off: the true one
     """
 
     width: int = 320
@@ -130,7 +131,8 @@ def _observe(env: SimEnv, seed: int, s: RGBDSettings) -> Observed:
     camera, calibration = truth_camera, None
     if s.calibrate:
         say("calibrating the wrist camera")
-        camera, calibration = calibrated_camera(env, truth_camera, seed=seed)
+        full, calibration = calibrated_camera(env, wrist_camera(), seed=seed)
+        camera = streaming(full, s.width, s.height)
     plain = record_demonstration(env, seed=seed)
     T_view = demonstration_view(env, plain.T_object_in_base, plain.t)
     with RGBDRenderer(env, appearance=Appearance.sample(seed, marker_radius=s.marker_radius)) as renderer:

@@ -4,6 +4,8 @@ front end (:mod:`.rgbd_observer`)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from scipy.spatial.transform import Rotation
 
 from ..camera import PinholeCamera
@@ -20,9 +22,14 @@ WRIST_CAMERA = PinholeCamera(615.0, 613.0, 322.4, 241.7, 640, 480, T_camera_in_t
 
 
 def wrist_camera(width: int = WRIST_CAMERA.width, height: int = WRIST_CAMERA.height) -> PinholeCamera:
-    """:data:`WRIST_CAMERA` streaming ``width`` x ``height`` pixels (the same lens and field of
-    view: focal lengths and principal point scaled; pixel centres at integers)."""
-    c = WRIST_CAMERA
-    sx, sy = width / c.width, height / c.height
-    cx, cy = (c.cx + 0.5) * sx - 0.5, (c.cy + 0.5) * sy - 0.5
-    return PinholeCamera(c.fx * sx, c.fy * sy, cx, cy, width, height, T_camera_in_tcp=c.T_camera_in_tcp)
+    """:data:`WRIST_CAMERA` streaming ``width`` x ``height`` pixels."""
+    return streaming(WRIST_CAMERA, width, height)
+
+
+def streaming(camera: PinholeCamera, width: int, height: int) -> PinholeCamera:
+    """``camera`` streaming ``width`` x ``height`` pixels of the same lens and field of view (a
+    binned or resampled sensor mode): focal lengths and principal point scaled, pixel centres
+    at integers; the distortion (in normalized coordinates) and the poses kept."""
+    sx, sy = width / camera.width, height / camera.height
+    cx, cy = (camera.cx + 0.5) * sx - 0.5, (camera.cy + 0.5) * sy - 0.5
+    return replace(camera, fx=camera.fx * sx, fy=camera.fy * sy, cx=cx, cy=cy, width=width, height=height)
