@@ -126,7 +126,7 @@ class EpisodeStepper:
         -------
         The next observation, or None when the episode is over.
         """
-        row = _log_row(self.obs, estimate, self.T_model_in_tcp)
+        row = _log_row(self.obs, estimate)
         self.rows.append(row)
         if self.hook is not None and not self.schedule.holds_unhooked:
             self.hook.update()
@@ -140,7 +140,7 @@ class EpisodeStepper:
     def log(self, *, path: ArrayLike, end_target: ArrayLike) -> EpisodeLog:
         """The episode so far, against the demonstrated ``path`` (P, 3) and ``end_target`` (3,),
         base [m]."""
-        return _as_log(self.rows, self.schedule.events, path, end_target)
+        return _as_log(self.rows, self.schedule.events, self.T_model_in_tcp, path, end_target)
 
     def _begin_step(self) -> Observation | None:
         if self.obs.t >= self.max_time:
@@ -208,22 +208,28 @@ class _Hook:
             self.env.set_hooked(True)
 
 
-def _log_row(obs: Observation, estimate: Any, T_model_in_tcp: NDArray[np.float64]) -> tuple:
-    pose = obs.T_tcp_in_base @ T_model_in_tcp
-    wrench = wrench_tcp_to_object(obs.wrench_tcp, obs.T_tcp_in_base, T_model_in_tcp)
-    return (obs.t, estimate.mode_index, obs.truth.mode_index, pose, wrench, list(estimate.residuals.values()))
+def _log_row(obs: Observation, estimate: Any) -> tuple:
+    """What a step logs as measured: the TCP's pose and wrench (moved to the object at the end,
+    all at once)."""
+    residuals = list(estimate.residuals.values())
+    return (obs.t, estimate.mode_index, obs.truth.mode_index, obs.T_tcp_in_base, obs.wrench_tcp, residuals)
 
 
 def _as_log(
-    rows: list[tuple], events: list[Perturbation], path: ArrayLike, end_target: ArrayLike
+    rows: list[tuple],
+    events: list[Perturbation],
+    T_model_in_tcp: NDArray[np.float64],
+    path: ArrayLike,
+    end_target: ArrayLike,
 ) -> EpisodeLog:
-    t, mode, true_mode, poses, wrench, residuals = zip(*rows, strict=True)
+    t, mode, true_mode, T_tcp, wrench_tcp, residuals = zip(*rows, strict=True)
+    T_tcp, wrench_tcp = np.asarray(T_tcp), np.asarray(wrench_tcp)
     return EpisodeLog(
         t=np.asarray(t),
         mode=np.asarray(mode),
         true_mode=np.asarray(true_mode),
-        poses=np.asarray(poses),
-        wrench=np.asarray(wrench),
+        poses=T_tcp @ T_model_in_tcp,
+        wrench=wrench_tcp_to_object(wrench_tcp, T_tcp, T_model_in_tcp),
         residuals=np.asarray(residuals),
         perturbations=tuple(events),
         path=np.asarray(path),
