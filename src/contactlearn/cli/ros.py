@@ -116,7 +116,12 @@ def _run_ros(args: argparse.Namespace) -> None:
     from ..fileio import write_text_atomic
 
     summary = latency_summary(node.latencies)
-    document = {**summary, "answered": node.n_answered, "latency_s": node.latencies.tolist()}
+    document = {
+        **summary,
+        "answered": node.n_answered,
+        "cpu": latency_summary(node.cpu_times),
+        "latency_s": node.latencies.tolist(),
+    }
     write_text_atomic(args.latency_log, json.dumps(document))
     result(
         f"{answered}; receive to publish median {summary['median_ms']:.3f} ms, "

@@ -16,6 +16,7 @@ import importlib
 import os
 import sys
 from types import ModuleType
+from typing import Any
 
 from ..errors import ContactLearnError
 
@@ -46,6 +47,21 @@ def import_rospy() -> ModuleType:
     except ImportError as error:
         msg = f"ROS 1 (rospy) not found ({error}); install it with: {INSTALL_HINT}"
         raise ContactLearnError(msg) from None
+
+
+def publisher(topic: str, message_class: type) -> Any:
+    """A ``rospy.Publisher`` that publishes synchronously (``queue_size=None``, no Nagle): the
+    caller writes to the subscribers' sockets itself. rospy's queued publishing hands every
+    message to a writer thread per subscriber; on a loaded machine those thread wake-ups,
+    competing with the publishing thread for the interpreter, multiplied the node's p99
+    latency (measured in ``docs/ros.md``). A subscriber that stops reading blocks the
+    publisher once its socket buffer is full; one that dies is dropped."""
+    import warnings
+
+    rospy = import_rospy()
+    with warnings.catch_warnings():  # rospy warns that publishing is synchronous: meant
+        warnings.simplefilter("ignore", SyntaxWarning)
+        return rospy.Publisher(topic, message_class, queue_size=None, tcp_nodelay=True)
 
 
 def ros_available() -> bool:

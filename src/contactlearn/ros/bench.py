@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from . import import_rospy
+from . import import_rospy, publisher
 from .convert import fill_pose, fill_wrench
 from .node import OUTPUT_TOPICS, latency_summary
 
@@ -71,11 +71,11 @@ class StreamPublisher:
     clock just before publishing (pose first)."""
 
     def __init__(self, *, wrench_topic: str = "/wrench", pose_topic: str = "/tcp_pose") -> None:
-        rospy = self.rospy = import_rospy()
+        self.rospy = import_rospy()
         from geometry_msgs.msg import PoseStamped, WrenchStamped
 
-        self.wrench_pub = rospy.Publisher(wrench_topic, WrenchStamped, queue_size=1000, tcp_nodelay=True)
-        self.pose_pub = rospy.Publisher(pose_topic, PoseStamped, queue_size=1000, tcp_nodelay=True)
+        self.wrench_pub = publisher(wrench_topic, WrenchStamped)
+        self.pose_pub = publisher(pose_topic, PoseStamped)
         self._wrench, self._pose = WrenchStamped(), PoseStamped()
         self._wrench.header.frame_id = "tool0_controller"
         self._pose.header.frame_id = "base"
@@ -216,5 +216,6 @@ def bench_ros_latency(folder: Path, *, rate: float = 500.0, seconds: float = 10.
         "answered": inside["answered"],
         "received": len(recorder.wrench_stamps),
         "in_node": {k: inside[k] for k in ("n", "median_ms", "p99_ms", "max_ms")},
+        "in_node_cpu": inside["cpu"],
         "end_to_end": latency_summary(lag),
     }

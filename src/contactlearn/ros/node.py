@@ -7,6 +7,8 @@ message it publishes :data:`OUTPUT_TOPICS` in their order, the stamped ones with
 stamp; the target wrench in FZI ``cartesian_controllers``' convention (what the robot exerts:
 ``-F_d``, TCP axes). A watchdog thread falls back when no wrench comes for the stale timeout.
 The wrench callback never raises; what goes wrong is logged once.
+
+The outputs are published synchronously (:func:`~contactlearn.ros.publisher`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from numpy.typing import NDArray
 
 from ..geometry import wrench_adjoint
 from ..online import OnlineLoop, OnlineOutput
-from . import import_rospy
+from . import import_rospy, publisher
 from .convert import fill_pose, fill_wrench, pose_from_transform, wrench_from_msg
 
 Array = NDArray[np.float64]
@@ -73,7 +75,7 @@ class ContactNode:
         self._pose_msg.header.frame_id = topics.base_frame
         self._wrench_msg.header.frame_id = topics.tcp_frame
         self._publishers = [
-            rospy.Publisher(OUTPUT_TOPICS[name], cls, queue_size=1000, tcp_nodelay=True)
+            publisher(OUTPUT_TOPICS[name], cls)
             for name, cls in (
                 ("mode", String),
                 ("residuals", Float64MultiArray),
@@ -82,6 +84,7 @@ class ContactNode:
             )
         ]
         self._latency = np.full(record_latency, np.nan)
+        self._cpu = np.full(record_latency, np.nan)
         self.n_answered = 0
         self._warned: set[str] = set()
         self._sensor_adjoint: Array | None = None
@@ -101,7 +104,7 @@ class ContactNode:
     # --- callbacks ---------------------------------------------------------------------------
 
     def _on_wrench(self, msg: Any) -> None:
-        received = time.perf_counter()
+        received, cpu = time.perf_counter(), time.thread_time()
         self._last_arrival = self.rospy.get_rostime().to_sec()
         try:
             with self._lock:
@@ -116,6 +119,7 @@ class ContactNode:
             self._answer_refused(msg, f"unreadable sample ({type(error).__name__}: {error})")
         if self.n_answered < len(self._latency):
             self._latency[self.n_answered] = time.perf_counter() - received
+            self._cpu[self.n_answered] = time.thread_time() - cpu
         self.n_answered += 1
 
     def _answer_refused(self, msg: Any, reason: str) -> None:
@@ -232,6 +236,11 @@ class ContactNode:
     def latencies(self) -> Array:
         """[s] receive-to-published time of the recorded wrench messages."""
         return self._latency[: min(self.n_answered, len(self._latency))].copy()
+
+    @property
+    def cpu_times(self) -> Array:
+        """[s] CPU time of the wrench callback's thread over the same span (waiting excluded)."""
+        return self._cpu[: min(self.n_answered, len(self._cpu))].copy()
 
 
 def latency_summary(latencies: Array) -> dict[str, float]:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from ..control import AdmittanceController
 from ..errors import ContactLearnError
 from ..model import TaskModel
-from . import import_rospy
+from . import import_rospy, publisher
 from .convert import fill_transform, fill_wrench, pose_from_transform, wrench_from_msg
 from .node import OUTPUT_TOPICS
 
@@ -90,10 +90,9 @@ class RosRobot:
         self._tf_msg.transforms[0].header.frame_id = base_frame
         self._tf_msg.transforms[0].child_frame_id = tcp_frame
         self._wrench_msg.header.frame_id = tcp_frame
-        latched = {"queue_size": 100, "tcp_nodelay": True}
-        self._clock = rospy.Publisher("/clock", Clock, **latched)
-        self._tf = rospy.Publisher("/tf", TFMessage, **latched)
-        self._wrench = rospy.Publisher("/wrench", WrenchStamped, **latched)
+        self._clock = publisher("/clock", Clock)
+        self._tf = publisher("/tf", TFMessage)
+        self._wrench = publisher("/wrench", WrenchStamped)
         self._answers: dict[str, deque] = {name: deque() for name in OUTPUT_TOPICS}
         self._arrived = threading.Condition()
         self._subscribers = [
