@@ -343,6 +343,91 @@ def test_follower_keeps_its_place_when_the_mode_it_went_on_into_is_detected():
     assert (follower.mode, follower.segment) == (2, 2) and follower.index >= index
 
 
+def late_cable_model(lag=10, fit_max=0.001, early_pass=0):
+    """The cable model as a segmentation gives it: radius_1's demonstration goes on for ``lag``
+    poses after the cable hooked onto pivot 1 (they are radius_2's first ones), and radius_2's
+    fit says how closely its constraint holds (``fit_max`` [m]). ``early_pass``: it starts with
+    that many poses by the hook point (a sweep that passed by without hooking)."""
+    model = cable_model()
+    first, second = model.modes[1:]
+    poses = [first.trajectory_poses[-early_pass - 1 : -1]] if early_pass else []
+    poses += [first.trajectory_poses, second.trajectory_poses[1 : lag + 1]]
+    poses = np.concatenate(poses)
+    late = replace(first, trajectory_poses=poses, trajectory_t=0.05 * np.arange(len(poses)))
+    return replace(model, modes=(model.modes[0], late, replace(second, fit={**second.fit, "max": fit_max})))
+
+
+def test_the_handoff_is_where_the_next_constraint_began_to_hold_on_the_final_approach():
+    model = late_cable_model(early_pass=5)
+    hooked = 5 + len(cable_model().modes[1].trajectory_poses) - 1  # the hook point
+    follower = TrajectoryFollower(model.modes)
+    second = model.modes[2]
+    h = np.abs(second.constraint.residuals(second.params, model.modes[1].trajectory_poses)).max(axis=1)
+    assert (h[:5] <= 0.001).all() and h[5] > 0.03  # passed by the hook point, then went away
+    expected = 5 + int(np.argmax(h[5:] <= 0.001))
+    assert hooked - 10 <= expected <= hooked  # within 1 mm of pivot 1's sphere (tangent there)
+    assert follower.handoffs == [
+        len(model.modes[0].trajectory_poses) - 1,
+        expected,
+        len(second.trajectory_poses) - 1,
+    ]
+    exact = TrajectoryFollower(replace(model, modes=(*model.modes[:2], replace(second, fit={}))).modes)
+    assert exact.handoffs[1] == len(model.modes[1].trajectory_poses) - 1  # no fit: its last pose
+
+
+def test_follower_back_in_an_earlier_contact_aims_where_it_made_the_next_not_at_a_replay():
+    """A cable lifted off pivot 1 while working around it: taut around pivot 0 again, where the
+    first sweep passes close by. The target is where the cable hooked, aimed at for the timeout
+    per centimetre of the way, then on along the demonstration; not the sweep replayed."""
+    model = late_cable_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    first, second = (m.trajectory_poses[:, :3, 3] for m in model.modes[1:])
+    follower.target(1, first[-1], 0.002)
+    for position in second[10:40]:
+        follower.target(2, position, 0.002)
+    assert (follower.mode, follower.segment) == (2, 2)
+    passing = first[len(first) // 3]  # on the first sweep, far from where it hooked
+    handoff = follower.handoffs[1]
+    way = np.linalg.norm(passing - first[handoff])
+    assert way > 0.05
+    target = follower.target(1, passing, 0.002)
+    assert (follower.mode, follower.segment, follower.index) == (1, 1, handoff)
+    assert np.array_equal(target, model.modes[1].trajectory_poses[handoff])
+    steps = 0
+    while follower.index == handoff:  # not reached: the timeout per cm of the way
+        follower.target(1, passing, 0.002)
+        steps += 1
+    assert steps * 0.002 == pytest.approx(0.5 * way / 0.01, abs=0.003)
+    assert (follower.segment, follower.index) == (1, handoff + 1)
+    for position in first[handoff + 1 :]:  # there: on along the demonstration, into radius_2's
+        follower.target(1, position, 0.002)
+    assert follower.segment == 2
+    fresh = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    fresh.target(1, passing, 0.002)  # entering the mode for the first time: where it passes
+    assert np.linalg.norm(first[fresh.index] - passing) < 0.02
+
+
+def test_follower_back_in_free_space_enters_the_approach_where_the_object_is():
+    """Lifted off the table mid-stroke: the target is the approach's demonstrated pose closest
+    to the object (not a handoff: free space has no contact to make again but the next one),
+    and touching down again enters the stroke where the object is."""
+    model = rake_model()
+    follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
+    approach = model.modes[0].trajectory_poses[:, :3, 3]
+    stroke = model.modes[1].trajectory_poses[:, :3, 3]
+    middle = len(stroke) // 2
+    for position in stroke[: middle + 1]:
+        follower.target(1, position, 0.002)
+    assert follower.segment == 1 and abs(follower.index - middle) <= 3
+    lifted = stroke[middle] + [0.0, 0.0, 0.05]
+    target = follower.target(0, lifted, 0.002)
+    closest = np.linalg.norm(approach - lifted, axis=1).min()
+    assert (follower.mode, follower.segment) == (0, 0)
+    assert np.linalg.norm(target[:3, 3] - lifted) <= closest + 0.01
+    follower.target(1, stroke[middle + 5], 0.002)
+    assert (follower.mode, follower.segment) == (1, 1) and abs(follower.index - (middle + 5)) <= 3
+
+
 def test_follower_goes_on_along_the_next_modes_demonstration_then_holds():
     model = cable_model()
     follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)

@@ -220,10 +220,13 @@ def test_without_a_master_the_node_says_so(tmp_path, capsys, monkeypatch):
     assert err.startswith("error: no ROS master at http://127.0.0.1:") and err.count("\n") == 1
 
 
-@pytest.mark.parametrize(("task", "max_time"), [("cable", 6.0), ("rake", 6.0)])
-def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_path, task, max_time):
+@pytest.mark.parametrize("task", ["cable", "rake"])
+def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_path, task):
     """A short episode (no perturbations) of ``contactlearn sim --ros`` (the robot in its own
-    process, the node in another, through the master) against the same episode in process."""
+    process, the node in another, through the master) against the same episode in process:
+    6.5 s, to half a second after the first contact (at 5.6 s for the cable, 6.0 s for the
+    rake), one lock-step round trip through ROS per 2 ms control step."""
+    max_time = 6.5
     import json
     import sys
 
@@ -241,4 +244,5 @@ def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_p
     assert abs(through_ros["episode_s"] - in_process["episode_s"]) < 0.01
     assert abs(through_ros["detection_accuracy"] - in_process["detection_accuracy"]) <= 0.02
     assert through_ros["detection_accuracy"] > 0.9  # and it detects: the comparison has teeth
+    assert through_ros["missed_transitions"] == 0 and through_ros["transition_latency_ms"] <= 50.0
     assert abs(through_ros["end_error_cm"] - in_process["end_error_cm"]) <= 1.0

@@ -180,9 +180,17 @@ class AdmittanceController:
 class TrajectoryFollower:
     """Target the demonstrated poses of the current mode, one after another.
 
-    After a mode change the target is the mode's demonstrated pose closest to the object (the
-    earliest one within ``advance_distance`` of it), unless the follower was already going on
-    along that mode's demonstration, where it stays. It advances to the next pose when the
+    After a change to a later mode, or to free space, the target is the mode's demonstrated
+    pose closest to the object (the earliest one within ``advance_distance`` of it), unless the
+    follower was already going on along that mode's demonstration, where it stays. A change
+    back to an earlier contact means a perturbation undid a contact the follower had gone on
+    past while the earlier one's geometry still holds (a cable lifted off a pivot it runs
+    over), and the demonstration is not replayed from where it passes the object: the target
+    is the pose where that mode's demonstration made the next contact (:attr:`handoffs`), and
+    the follower goes on from there; not being a demonstrated step, that target is aimed at
+    for ``advance_timeout`` per ``advance_distance`` of the way to it. (Keeping the place on
+    a fall back to free space instead recovered a lifted rake faster but detected worse over
+    seeds 100-109: ``docs/closed-loop.md``.) It advances to the next pose when the
     object is within ``advance_distance`` [m] of it, or once it has aimed at it as long as the
     demonstrator took to get there from the pose before (``trajectory_t``; at most
     ``advance_timeout`` [s]): the demonstration's pace, however finely its poses are stored,
@@ -205,6 +213,15 @@ class TrajectoryFollower:
         Whose demonstration the target is on: ``mode`` or ``mode + 1``.
     index : int
         The target's index in that demonstration.
+    handoffs : list of int
+        Per mode, the index of its demonstrated pose where the next contact was made: in the
+        demonstration's final approach to the next mode's constraint (its last stretch within
+        ``approach_distance`` of it, ``max |h|``), the first pose on which that constraint
+        holds as closely as on the next mode's own demonstration (its fit's ``max`` residual).
+        The segmentation marks the change a little later, once the forces tell; an earlier
+        pass near the place (a cable sweeping by the in-line point without hooking) is not
+        the final approach. The last pose when the next mode is free space, has no fit, or is
+        not approached.
     """
 
     def __init__(
@@ -213,16 +230,27 @@ class TrajectoryFollower:
         *,
         advance_distance: float = 0.01,
         advance_timeout: float = 1.0,
+        approach_distance: float = 0.03,
     ) -> None:
         self._positions = [m.trajectory_poses[:, :3, 3].copy() for m in modes]
         self._poses = [m.trajectory_poses for m in modes]
+        self._free = [m.constraint.n_rows == 0 for m in modes]
+        reach = positive("approach_distance", approach_distance)
+        self.handoffs = [
+            _handoff(m, following, reach) for m, following in zip(modes, [*modes[1:], None], strict=True)
+        ]
         self._intervals = [np.diff(m.trajectory_t, prepend=-np.inf) for m in modes]
         self.advance_distance = positive("advance_distance", advance_distance)
         self.advance_timeout = positive("advance_timeout", advance_timeout)
+        self.along: Array | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the place: the next target is chosen as for a first mode."""
         self.mode = self.segment = -1
         self.index = 0
-        self.along: Array | None = None
         self._elapsed = 0.0
+        self._wait = 0.0  # [s] > 0: the target is a handoff pose, aimed at this long at most
 
     def target(self, mode: int, position: Array, dt: float) -> Array | None:
         """Object target pose (4, 4) in base for ``mode`` given the object position (3,) [m]
@@ -230,12 +258,10 @@ class TrajectoryFollower:
         if mode < 0 or len(self._positions[mode]) == 0:
             return None
         if mode != self.mode:
-            if mode != self.segment:  # not already going on along this mode's demonstration
-                self.index = self._entry(mode, position)
-            self.mode, self.segment, self._elapsed = mode, mode, 0.0
+            self._enter(mode, position)
         self._elapsed += dt
         while self._has_next() and (
-            self._elapsed > min(self.advance_timeout, self._intervals[self.segment][self.index])
+            self._elapsed > self._patience()
             or _distance(self._positions[self.segment][self.index], position, self.along)
             < self.advance_distance
         ):
@@ -247,6 +273,23 @@ class TrajectoryFollower:
         """Whether the target is the last demonstrated pose of the last mode."""
         last = len(self._positions) - 1
         return self.segment == last and self.index == len(self._positions[last]) - 1
+
+    def _enter(self, mode: int, position: Array) -> None:
+        self.mode, self._elapsed = mode, 0.0
+        if mode == self.segment:  # already going on along this mode's demonstration
+            return
+        if mode > self.segment or self._free[mode]:
+            self.segment, self.index = mode, self._entry(mode, position)
+        else:  # back in an earlier contact: where it made the next one
+            self.segment, self.index = mode, self.handoffs[mode]
+            way = float(np.linalg.norm(self._positions[mode][self.index] - position))
+            self._wait = self.advance_timeout * max(way / self.advance_distance, 1.0)
+
+    def _patience(self) -> float:
+        """[s] how long the current target is aimed at before moving on without reaching it."""
+        if self._wait:
+            return self._wait
+        return min(self.advance_timeout, self._intervals[self.segment][self.index])
 
     def _entry(self, mode: int, position: Array) -> int:
         """The earliest demonstrated pose within ``advance_distance`` of the closest one.
@@ -269,7 +312,7 @@ class TrajectoryFollower:
         )
 
     def _step(self) -> None:
-        self._elapsed = 0.0
+        self._elapsed = self._wait = 0.0
         if self.index + 1 < len(self._positions[self.segment]):
             self.index += 1
         else:
@@ -365,7 +408,10 @@ class ConstraintAwareController:
         self.wrench_limit = _positive_vector("wrench_limit", wrench_limit)
         self.admittance = AdmittanceController() if admittance is None else admittance
         self.follower = TrajectoryFollower(
-            model.modes, advance_distance=advance_distance, advance_timeout=advance_timeout
+            model.modes,
+            advance_distance=advance_distance,
+            advance_timeout=advance_timeout,
+            approach_distance=0.03 if approach_distance is None else approach_distance,
         )
         n = len(model.modes)
         directions = [_contact_direction(model.modes, i) for i in range(n)]
@@ -393,11 +439,7 @@ class ConstraintAwareController:
     def reset(self) -> None:
         """Forget the monitor's history, the follower's target and the command."""
         self.monitor.reset()
-        self.follower = TrajectoryFollower(
-            self.model.modes,
-            advance_distance=self.follower.advance_distance,
-            advance_timeout=self.follower.advance_timeout,
-        )
+        self.follower.reset()
         self.admittance.reset(None)
         self._time = 0.0
 
@@ -476,6 +518,20 @@ class ConstraintAwareController:
 
 
 # --- helpers ---------------------------------------------------------------------------------
+
+
+def _handoff(mode: Mode, following: Mode | None, reach: float) -> int:
+    """The index of ``mode``'s demonstrated pose where ``following``'s contact was made, its
+    constraint approached within ``reach`` [m] (see :attr:`TrajectoryFollower.handoffs`)."""
+    last = len(mode.trajectory_poses) - 1
+    tolerance = None if following is None else following.fit.get("max")
+    if last < 0 or tolerance is None or following.constraint.n_rows == 0:
+        return max(last, 0)
+    h = np.max(np.abs(following.constraint.residuals(following.params, mode.trajectory_poses)), axis=1)
+    away = np.flatnonzero(h > reach)
+    approach = int(away[-1]) + 1 if len(away) else 0
+    holds = np.flatnonzero(h[approach:] <= float(tolerance))
+    return approach + int(holds[0]) if len(holds) else last
 
 
 def _transition(stiffness: Array, mass: Array, damping: Array, dt: ca.SX) -> list[ca.SX]:
