@@ -375,10 +375,12 @@ def test_the_handoff_is_where_the_next_constraint_began_to_hold_on_the_final_app
     assert exact.handoffs[1] == len(model.modes[1].trajectory_poses) - 1  # no fit: its last pose
 
 
-def test_follower_back_in_an_earlier_contact_aims_where_it_made_the_next_not_at_a_replay():
-    """A cable lifted off pivot 1 while working around it: taut around pivot 0 again, where the
-    first sweep passes close by. The target is where the cable hooked, aimed at for the timeout
-    per centimetre of the way, then on along the demonstration; not the sweep replayed."""
+@pytest.mark.parametrize("slack", [False, True])
+def test_follower_back_in_an_earlier_contact_aims_where_it_made_the_next_not_at_a_replay(slack):
+    """A cable lifted off pivot 1 while working around it: taut around pivot 0 again (``slack``:
+    after a moment of free space), where the first sweep passes close by. The target is where
+    the cable hooked, aimed at for the timeout per centimetre of the way, then on along the
+    demonstration; not the sweep replayed."""
     model = late_cable_model()
     follower = TrajectoryFollower(model.modes, advance_distance=0.01, advance_timeout=0.5)
     first, second = (m.trajectory_poses[:, :3, 3] for m in model.modes[1:])
@@ -390,6 +392,8 @@ def test_follower_back_in_an_earlier_contact_aims_where_it_made_the_next_not_at_
     handoff = follower.handoffs[1]
     way = np.linalg.norm(passing - first[handoff])
     assert way > 0.05
+    if slack:
+        follower.target(0, passing, 0.002)
     target = follower.target(1, passing, 0.002)
     assert (follower.mode, follower.segment, follower.index) == (1, 1, handoff)
     assert np.array_equal(target, model.modes[1].trajectory_poses[handoff])

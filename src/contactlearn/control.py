@@ -180,12 +180,13 @@ class AdmittanceController:
 class TrajectoryFollower:
     """Target the demonstrated poses of the current mode, one after another.
 
-    After a change to a later mode, or to free space, the target is the mode's demonstrated
-    pose closest to the object (the earliest one within ``advance_distance`` of it), unless the
-    follower was already going on along that mode's demonstration, where it stays. A change
-    back to an earlier contact means a perturbation undid a contact the follower had gone on
-    past while the earlier one's geometry still holds (a cable lifted off a pivot it runs
-    over), and the demonstration is not replayed from where it passes the object: the target
+    After a change to the furthest mode reached so far, or to free space, the target is the
+    mode's demonstrated pose closest to the object (the earliest one within
+    ``advance_distance`` of it), unless the follower was already going on along that mode's
+    demonstration, where it stays. A change to an earlier contact (directly, or through free
+    space) means a perturbation undid a contact the follower had gone on past while the earlier
+    one's geometry still holds (a cable lifted off a pivot it runs over, slack for a moment),
+    and the demonstration is not replayed from where it passes the object: the target
     is the pose where that mode's demonstration made the next contact (:attr:`handoffs`), and
     the follower goes on from there; not being a demonstrated step, that target is aimed at
     for ``advance_timeout`` per ``advance_distance`` of the way to it. (Keeping the place on
@@ -247,7 +248,7 @@ class TrajectoryFollower:
 
     def reset(self) -> None:
         """Forget the place: the next target is chosen as for a first mode."""
-        self.mode = self.segment = -1
+        self.mode = self.segment = self._furthest = -1
         self.index = 0
         self._elapsed = 0.0
         self._wait = 0.0  # [s] > 0: the target is a handoff pose, aimed at this long at most
@@ -278,7 +279,8 @@ class TrajectoryFollower:
         self.mode, self._elapsed = mode, 0.0
         if mode == self.segment:  # already going on along this mode's demonstration
             return
-        if mode > self.segment or self._free[mode]:
+        self._furthest = max(self._furthest, self.segment, mode)
+        if mode == self._furthest or self._free[mode]:
             self.segment, self.index = mode, self._entry(mode, position)
         else:  # back in an earlier contact: where it made the next one
             self.segment, self.index = mode, self.handoffs[mode]
