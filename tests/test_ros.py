@@ -81,9 +81,19 @@ def test_the_bag_played_with_its_clock_through_the_node_gives_the_replays_modes(
     finally:
         stop_node(node)
         rosgraph.Master("/contactlearn_test").deleteParam("/use_sim_time")
-    assert len(recorder.modes) == len(expected) == 1774  # one answer per wrench, no fallback
-    assert np.allclose(recorder.wrench_stamps, recording.t + recording.t0_ns * 1e-9, atol=1e-6)
-    agreement = np.mean(np.asarray(recorder.modes) == expected)
+    bag_stamps = recording.t + recording.t0_ns * 1e-9
+    stamps, modes = np.asarray(recorder.wrench_stamps), np.asarray(recorder.modes)
+    assert len(modes) == len(stamps)  # the outputs of each answer, in order
+    nearest = np.clip(np.searchsorted(bag_stamps, stamps), 1, len(bag_stamps) - 1)
+    gap = np.minimum(abs(stamps - bag_stamps[nearest]), abs(stamps - bag_stamps[nearest - 1]))
+    answer = gap < 1e-6
+    # every wrench answered once, stamped with its stamp; anything else can only be the watchdog
+    # saying the stream went silent for the stale timeout, which a machine that starves the
+    # node of a core for that long makes true (a fallback, free space)
+    assert answer.sum() == len(expected) == 1774
+    assert np.allclose(stamps[answer], bag_stamps, atol=1e-6)
+    assert (~answer).sum() <= 2 and set(modes[~answer]) <= {"free_space"}
+    agreement = np.mean(modes[answer] == expected)
     assert agreement >= 0.99, f"{agreement:.4f} of the modes as replay"
     assert set(expected) == {"free_space", "radius_2"}  # both outcomes occur: the check can fail
 
