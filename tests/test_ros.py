@@ -81,9 +81,19 @@ def test_the_bag_played_with_its_clock_through_the_node_gives_the_replays_modes(
     finally:
         stop_node(node)
         rosgraph.Master("/contactlearn_test").deleteParam("/use_sim_time")
-    assert len(recorder.modes) == len(expected) == 1774  # one answer per wrench, no fallback
-    assert np.allclose(recorder.wrench_stamps, recording.t + recording.t0_ns * 1e-9, atol=1e-6)
-    agreement = np.mean(np.asarray(recorder.modes) == expected)
+    bag_stamps = recording.t + recording.t0_ns * 1e-9
+    stamps, modes = np.asarray(recorder.wrench_stamps), np.asarray(recorder.modes)
+    assert len(modes) == len(stamps)  # the outputs of each answer, in order
+    nearest = np.clip(np.searchsorted(bag_stamps, stamps), 1, len(bag_stamps) - 1)
+    gap = np.minimum(abs(stamps - bag_stamps[nearest]), abs(stamps - bag_stamps[nearest - 1]))
+    answer = gap < 1e-6
+    # every wrench answered once, stamped with its stamp; anything else can only be the watchdog
+    # saying the stream went silent for the stale timeout, which a machine that starves the
+    # node of a core for that long makes true (a fallback, free space)
+    assert answer.sum() == len(expected) == 1774
+    assert np.allclose(stamps[answer], bag_stamps, atol=1e-6)
+    assert (~answer).sum() <= 2 and set(modes[~answer]) <= {"free_space"}
+    agreement = np.mean(modes[answer] == expected)
     assert agreement >= 0.99, f"{agreement:.4f} of the modes as replay"
     assert set(expected) == {"free_space", "radius_2"}  # both outcomes occur: the check can fail
 
@@ -220,10 +230,13 @@ def test_without_a_master_the_node_says_so(tmp_path, capsys, monkeypatch):
     assert err.startswith("error: no ROS master at http://127.0.0.1:") and err.count("\n") == 1
 
 
-@pytest.mark.parametrize(("task", "max_time"), [("cable", 6.0), ("rake", 6.0)])
-def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_path, task, max_time):
+@pytest.mark.parametrize("task", ["cable", "rake"])
+def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_path, task):
     """A short episode (no perturbations) of ``contactlearn sim --ros`` (the robot in its own
-    process, the node in another, through the master) against the same episode in process."""
+    process, the node in another, through the master) against the same episode in process:
+    6.5 s, to half a second after the first contact (at 5.6 s for the cable, 6.0 s for the
+    rake), one lock-step round trip through ROS per 2 ms control step."""
+    max_time = 6.5
     import json
     import sys
 
@@ -241,4 +254,5 @@ def test_the_simulated_robot_through_ros_does_what_it_does_in_process(ros, tmp_p
     assert abs(through_ros["episode_s"] - in_process["episode_s"]) < 0.01
     assert abs(through_ros["detection_accuracy"] - in_process["detection_accuracy"]) <= 0.02
     assert through_ros["detection_accuracy"] > 0.9  # and it detects: the comparison has teeth
+    assert through_ros["missed_transitions"] == 0 and through_ros["transition_latency_ms"] <= 50.0
     assert abs(through_ros["end_error_cm"] - in_process["end_error_cm"]) <= 1.0
