@@ -8,7 +8,8 @@ trained itself (the paper's vision front end, in simulation).
    by ``seed``); each view is rendered in colour and depth (with depth noise), and its TCP pose
    is what ``/tf`` would say. In the simulator the camera's carrier is kinematic: the scene's
    robot is the one holding the object.
-3. **Marking**: one view is "marked" by hand: the true pixels of the keypoints plus 1 px noise.
+3. **Marking**: one view is "marked" by hand (the nearest that shows every keypoint): the true
+   pixels of the keypoints plus 1 px noise.
 4. **Labels** (:func:`contactlearn.vision.labels.label_views`), **training**
    (:func:`contactlearn.vision.train.train_detector`).
 5. **The demonstration**, rendered at 25 Hz by the wrist camera held still where it sees the
@@ -232,12 +233,18 @@ def _roll(angle: float) -> NDArray[np.float64]:
 
 
 def _mark(env: SimEnv, camera: PinholeCamera, views: _Frames, s: RGBDSettings, rng):
-    """The first view showing every keypoint, marked with the true pixels + ``mark_noise``."""
+    """The nearest view showing every keypoint (as a person picks the one where the object looks
+    largest), marked with the true pixels + ``mark_noise``: a pixel's error there is the fewest
+    millimetres."""
     from ..vision.labels import Marks
 
     truth, visible = _truth(env, camera, views, s.marker_radius)
     every = np.flatnonzero(visible.all(axis=1))
-    frame = int(every[0]) if len(every) else int(np.argmax(visible.sum(axis=1)))
+    if len(every) == 0:
+        every = np.array([int(np.argmax(visible.sum(axis=1)))])
+    eyes = (views.T_tcp_in_base[every] @ camera.T_camera_in_tcp)[:, :3, 3]
+    centre = transform_points(views.T_object_in_base[0], env.keypoints_in_object).mean(axis=0)
+    frame = int(every[np.argmin(np.linalg.norm(eyes - centre, axis=1))])
     pixels = truth[frame] + rng.normal(0.0, s.mark_noise, truth[frame].shape)
     names = tuple(f"kp{i}" for i in range(len(env.keypoints_in_object)))
     return Marks(names, {frame: pixels})
