@@ -52,10 +52,10 @@ def import_rospy() -> ModuleType:
 def publisher(topic: str, message_class: type) -> Any:
     """A ``rospy.Publisher`` that publishes synchronously (``queue_size=None``, no Nagle): the
     caller writes to the subscribers' sockets itself. rospy's queued publishing hands every
-    message to a writer thread per subscriber; on a loaded machine those thread wake-ups,
-    competing with the publishing thread for the interpreter, multiplied the node's p99
-    latency (measured in ``docs/ros.md``). A subscriber that stops reading blocks the
-    publisher once its socket buffer is full; one that dies is dropped."""
+    message to a writer thread per subscriber, whose wake-ups compete with the publishing
+    thread for the interpreter: synchronous, the node's latency is 0.14 ms lower at the median
+    and its p99 lower in most runs (measured in ``docs/ros.md``). A subscriber that stops
+    reading blocks the publisher once its socket buffer is full; one that dies is dropped."""
     import warnings
 
     rospy = import_rospy()
