@@ -17,12 +17,12 @@ import argparse
 import contextlib
 import io
 import json
-import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from contactlearn.bench import bench_detection
 
 KEYS = (
     "keypoint_error_px_median",
@@ -39,36 +39,17 @@ KEYS = (
 )
 
 
-def bench_detection(*, threads: int, frames: int = 96, repeats: int = 3, keypoints: int = 4) -> float:
-    """Median frames/s of the default net on 320 x 240 frames, batches of 16."""
-    import torch
-
-    from contactlearn.vision.detector import KeypointDetector, build_net
-
-    torch.set_num_threads(threads)
-    torch.manual_seed(0)
-    detector = KeypointDetector(build_net(keypoints), tuple(f"kp{i}" for i in range(keypoints)), (320, 240))
-    images = np.random.default_rng(0).integers(0, 256, (frames, 240, 320, 3), dtype=np.uint8)
-    detector.detect(images[:16])
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        detector.detect(images, batch_size=16)
-        rates.append(frames / (time.perf_counter() - start))
-    return statistics.median(rates)
-
-
 def bench_training(*, threads: int | None) -> dict[str, float]:
     """The default training on the rake's rendered views (seed 0), its time and held-out error."""
     from contactlearn.sim import RakeSceneParams, make_env
     from contactlearn.sim.appearance import Appearance
     from contactlearn.sim.render import RGBDRenderer
-    from contactlearn.sim.rgbd_observer import T_CAMERA_IN_TCP, RGBDSettings, collect_training_set
+    from contactlearn.sim.rgbd_observer import RGBDSettings, collect_training_set
     from contactlearn.vision.train import TrainSettings, train_detector
 
     settings = RGBDSettings()
     env = make_env("rake", RakeSceneParams.sample(0), seed=0)
-    camera = settings.camera(T_camera_in_tcp=T_CAMERA_IN_TCP)
+    camera = settings.camera()
     with RGBDRenderer(env, appearance=Appearance.sample(0)) as renderer:
         data, _ = collect_training_set(env, renderer, camera, settings, np.random.default_rng(0))
     result = train_detector(data, settings=TrainSettings(threads=threads))
