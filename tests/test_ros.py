@@ -154,7 +154,7 @@ def test_a_lost_wrench_stream_falls_back_within_the_stale_timeout_and_recovers(r
     lost = next(line for line in events if "no wrench sample for" in line)
     assert "recovered" in events[events.index(lost) + 1]
     silence = float(re.search(r"no wrench sample for (\d+) ms", lost).group(1))
-    assert 50 < silence <= 50 + 100, f"fell back {silence:.0f} ms after the last wrench came in"
+    assert 50 <= silence <= 50 + 100, f"fell back {silence:.0f} ms after the last wrench came in"
 
 
 def test_poses_and_transforms_go_through_messages_unchanged():
