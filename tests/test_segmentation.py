@@ -311,6 +311,30 @@ def test_a_long_demonstration_is_decided_on_thinned_frames():
     assert np.mean(thinned.labels_[0] == truth) >= 0.94
 
 
+def test_a_slow_long_demonstration_segments_like_a_short_one():
+    """The same motion 50 times slower (20 min at 25 Hz, 0.1-0.5 mm per frame under 1 mm of
+    noise): thinned to max_frames, the kept frames lie further apart than the motion window,
+    and noise alone moves a frame more than the motion does in it. The evidence, measured on
+    all the frames without their noise, still finds the same modes."""
+    t, poses, truth = cable_demo(n_spheres=2, seed=0, seconds=400.0)
+    segmenter = ConstraintSegmenter().fit(PoseTrack(t, poses, "position"))
+    assert segmenter.constraint_types_ == ["free", "radius", "radius"]
+    assert np.mean(segmenter.labels_[0] == truth) >= 0.94
+
+
+def test_motion_evidence_leaves_out_the_noise():
+    """At rest under 1 mm noise the evidence is near 0 (not the ~0.25 of two frames' noise); a slow
+    motion, 2 mm/s (1 mm per 0.5 s window, under the noise of one frame), gets its own share."""
+    rng = np.random.default_rng(0)
+    t = np.arange(20_000) / 100.0
+    positions = np.zeros((len(t), 3))
+    positions[10_000:, 0] = 0.002 * (t[10_000:] - t[10_000])
+    noisy = positions + rng.normal(scale=NOISE, size=positions.shape)
+    evidence = motion_evidence(t, poses_from_positions(noisy), window=0.5, scale=0.01)
+    assert np.mean(evidence[:9_900]) < 0.05
+    assert np.mean(evidence[10_100:]) == pytest.approx(0.1, rel=0.2)
+
+
 def test_demonstrations_of_one_task_share_the_mode_count():
     one, two = (cable_demo(n_spheres=2, seed=s) for s in (0, 1))
     segmenter = ConstraintSegmenter().fit([PoseTrack(t, poses, "position") for t, poses, _ in (one, two)])

@@ -77,7 +77,8 @@ class ConstraintSegmenter(Settings):
         at most this much.
     max_frames : int
         A longer demonstration is decided on one frame per ``1 / max_frames`` of its duration
-        (the evidence is weighted by time, so thinning does not change it); every frame then
+        (the evidence is measured on every frame and averaged over the frames each decided one
+        stands for, so thinning does not change it); every frame then
         takes the label of the nearest decided one. This keeps the cost linear in the frames.
 
     Attributes
@@ -150,10 +151,11 @@ class ConstraintSegmenter(Settings):
         full = as_tracks(X)
         kept = [_thinned(track.t, self.max_frames) for track in full]
         tracks = [_subset(track, index) for track, index in zip(full, kept, strict=True)]
-        results, task = self._search(tracks, self.tolerance)
+        evidence = [self._evidence(track, index) for track, index in zip(full, kept, strict=True)]
+        results, task = self._search(tracks, evidence, self.tolerance)
         error = _model_error(results)
         if self.noise_factor * error > self.tolerance:  # the data scatter more than the gate allows
-            results, task = self._search(tracks, self.noise_factor * error)
+            results, task = self._search(tracks, evidence, self.noise_factor * error)
         self.tolerance_ = task[0].tolerance
         self.scores_ = {m: result.score for m, result in results.items()}
         self.n_modes_ = min(self.scores_, key=lambda m: (self.scores_[m], m))
@@ -168,9 +170,10 @@ class ConstraintSegmenter(Settings):
         self.weights_ = [np.eye(self.n_modes_)[labels] for labels in self.labels_]
         return self
 
-    def _search(self, tracks: list[PoseTrack], tolerance: float) -> tuple[dict[int, _Result], list[Frames]]:
+    def _search(self, tracks: list[PoseTrack], evidence: list[Array],
+                tolerance: float) -> tuple[dict[int, _Result], list[Frames]]:  # fmt: skip
         """The refined, scored segmentation for every common count, with this tolerance [m]."""
-        task = [self._frames(track, tolerance) for track in tracks]
+        task = [self._frames(track, e, tolerance) for track, e in zip(tracks, evidence, strict=True)]
         coarse = [self._coarse(frames, track) for frames, track in zip(task, tracks, strict=True)]
         counts = sorted(set.intersection(*(set(labels) for labels, _ in coarse)))
         if not counts:
@@ -196,18 +199,24 @@ class ConstraintSegmenter(Settings):
         for name in ("penalty", "tolerance", "min_duration", "noise_floor"):  # checked in fit, as sklearn
             positive(name, getattr(self, name))
 
-    def _evidence(self, track: PoseTrack) -> Array:
-        """(N,) motion evidence of each frame times the time it stands for (:func:`time_weights`)."""
-        moving = motion_evidence(track.t, track.poses, keypoints=track.keypoints, window=self.motion_window,
-                                 scale=self.min_motion)  # fmt: skip
-        return moving * time_weights(track.t, self.max_gap)
+    def _evidence(self, track: PoseTrack, kept: NDArray[np.int_]) -> Array:
+        """(n,) motion evidence of each kept frame (:func:`_thinned`), measured on all the frames
+        and averaged over the ones each kept frame stands for, times the time it stands for
+        (:func:`time_weights`): thinning changes neither the evidence nor its noise. The window
+        spans at least two kept frames, ``min_motion`` scaled with it (the same speed)."""
+        spacing = (track.t[-1] - track.t[0]) / len(kept)
+        window = max(self.motion_window, 2.0 * spacing)
+        moving = motion_evidence(track.t, track.poses, keypoints=track.keypoints, window=window,
+                                 scale=self.min_motion * window / self.motion_window)  # fmt: skip
+        binned = np.add.reduceat(moving, kept) / np.diff(np.r_[kept, len(moving)])
+        return binned * time_weights(track.t[kept], self.max_gap)
 
-    def _frames(self, track: PoseTrack, tolerance: float) -> Frames:
+    def _frames(self, track: PoseTrack, evidence: Array, tolerance: float) -> Frames:
         return Frames(
             t=track.t,
             poses=track.poses,
             keypoints=track.keypoints,
-            evidence=self._evidence(track),
+            evidence=evidence,
             n_dof=track.n_dof,
             pose_kind=track.pose_kind,
             tolerance=tolerance,

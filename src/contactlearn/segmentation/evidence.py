@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..constraints import Constraint, Params
-from ..constraints.base import on_object
+from ..constraints.base import chi2_quantile, on_object
 from ..keypoints import PoseKind
 from ..segments import Array, Labels, Mask
 
@@ -49,8 +49,13 @@ def motion_evidence(
 ) -> Array:
     """How much each frame tells about constraints: ``min(1, travel / scale)``.
 
-    ``travel`` is the rms displacement of the object's points (its keypoints, or its origin)
-    between the first and the last frame within ``window`` centred on the frame.
+    ``travel`` is how far the object's points (its keypoints, or its origin) move, rms, over
+    ``window`` centred on the frame: the displacement from the mean of the window's first half
+    of frames to the mean of its second half, scaled by the window's span over the time between
+    the halves (two frames: their displacement), less what the frames' noise
+    (:func:`noise_level`) adds to it. Noise is no motion: a slow demonstration would otherwise
+    gather evidence in proportion to its length, and the means let a high frame rate resolve
+    motion below the noise of one frame.
 
     Parameters
     ----------
@@ -68,8 +73,36 @@ def motion_evidence(
     tracks = point_tracks(np.asarray(poses, dtype=np.float64), keypoints)
     first = np.searchsorted(t, t - window / 2)
     last = np.searchsorted(t, t + window / 2, side="right") - 1
-    travel = np.sqrt(np.mean(np.sum((tracks[:, last] - tracks[:, first]) ** 2, axis=2), axis=0))
+    split = (first + last) // 2  # the first half is first..split, the second split+1..last
+    end = np.maximum(last, split + 1)  # a window of one frame has no second half (travel 0)
+    times = t[None, :, None]
+    time_apart = (_means(times, split + 1, end) - _means(times, first, split))[0, :, 0]
+    stretch = np.where(last > first, (t[last] - t[first]) / np.maximum(time_apart, 1e-12), 0.0)
+    moved = _means(tracks, split + 1, end) - _means(tracks, first, split)
+    squared = np.mean(np.sum(moved**2, axis=2), axis=0)
+    noise = 3.0 * noise_level(tracks) ** 2 * (1.0 / (split - first + 1) + 1.0 / np.maximum(last - split, 1))
+    travel = stretch * np.sqrt(np.maximum(squared - noise, 0.0))
     return np.minimum(travel / scale, 1.0)
+
+
+def _means(values: Array, start: Array, stop: Array) -> Array:
+    """(K, N, D) means of ``values`` (K, N, D) over the frames ``start[i] .. stop[i]``
+    (inclusive; ``stop`` is clipped to the last frame)."""
+    total = np.concatenate([np.zeros_like(values[:, :1]), np.cumsum(values, axis=1)], axis=1)
+    stop = np.minimum(stop, values.shape[1] - 1)
+    count = np.maximum(stop - start + 1, 1)[None, :, None]
+    return (total[:, stop + 1] - total[:, start]) / count
+
+
+def noise_level(tracks: Array) -> float:
+    """[m] standard deviation per axis of the frame-to-frame noise of point tracks (K, N, 3),
+    from their second differences (``6 sigma^2`` each axis where the motion is smooth), by
+    the median so that fast, accelerating stretches don't count; 0 with fewer than 3 frames."""
+    if tracks.shape[1] < 3:
+        return 0.0
+    second = tracks[:, 2:] - 2.0 * tracks[:, 1:-1] + tracks[:, :-2]
+    squared = np.sum(second**2, axis=2)
+    return float(np.sqrt(np.median(squared) / (6.0 * chi2_quantile(0.5, 3))))
 
 
 def time_weights(t: ArrayLike, max_gap: float) -> Array:
