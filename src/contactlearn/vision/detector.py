@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ContactLearnError, DetectorFormatError
-from ..fileio import atomic_output, write_text_atomic
+from ..fileio import atomic_output, read_json, write_text_atomic
 
 FORMAT = "contactlearn.keypoint_detector"
 VERSION = 1
@@ -254,11 +254,7 @@ class KeypointDetector:
 
 
 def _read_meta(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as error:
-        msg = f"{path}: cannot read a detector JSON file ({error})"
-        raise DetectorFormatError(msg) from None
+    data = read_json(path, DetectorFormatError, what="a detector JSON file")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         msg = f"{path}: field 'format': expected {FORMAT!r}, got {found!r}"

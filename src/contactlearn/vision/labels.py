@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from ..camera import PinholeCamera, depth_at
 from ..errors import DemoFormatError, ImageFormatError
-from ..fileio import atomic_output, write_text_atomic
+from ..fileio import atomic_output, read_json, write_text_atomic
 from ..geometry import invert_pose, transform_points
 from ..keypoints import camera_poses
 from .recordings import RGBDRecording
@@ -60,11 +60,7 @@ class Marks:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Marks:
         """Read a marks file; a wrong format, version or field is a one-line error naming it."""
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, UnicodeDecodeError, ValueError) as error:
-            msg = f"{path}: cannot read a marks JSON file ({error})"
-            raise DemoFormatError(msg) from None
+        data = read_json(path, DemoFormatError, what="a marks JSON file")
         if not isinstance(data, dict) or data.get("format") != MARKS_FORMAT:
             found = data.get("format") if isinstance(data, dict) else type(data).__name__
             msg = f"{path}: field 'format': expected {MARKS_FORMAT!r}, got {found!r}"
