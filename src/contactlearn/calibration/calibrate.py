@@ -16,8 +16,16 @@ from ..camera import PinholeCamera
 from ..errors import CalibrationError
 from ..geometry import check_poses
 from .board import Board, Detection
-from .hand_eye import MIN_POSES, HandEye, HandEyeMethod, calibrate_hand_eye, rotation_spread
+from .hand_eye import (
+    MIN_POSES,
+    HandEye,
+    HandEyeMethod,
+    calibrate_hand_eye,
+    hand_eye_with_residuals,
+    rotation_spread,
+)
 from .intrinsics import MIN_VIEWS, DistortionModel, Intrinsics, calibrate_intrinsics, obliquity
+from .refine import TCP_NOISE, Refinement, refine_calibration
 
 Array = NDArray[np.float64]
 
@@ -41,6 +49,10 @@ OUTLIER_FACTOR = 3.0
 OUTLIER_FLOOR = 0.2
 #: Fewer views than this get a warning (OpenCV's calibration guide asks for at least 10).
 ADVISED_VIEWS = 10
+#: TCP poses that the refinement corrects by more than this many times the robot's noise (RMS
+#: per axis) disagree with the views: the noise given is too small, or the poses are not the
+#: images'. At the right noise the corrections' RMS is below it (0.3-0.7 times, in the simulator).
+TCP_DISAGREEMENT = 2.0
 
 
 @dataclass(frozen=True)
@@ -72,7 +84,8 @@ class Calibration:
     Attributes
     ----------
     camera : PinholeCamera
-        Intrinsics, distortion, image size and (with robot poses) ``T_camera_in_tcp``.
+        Intrinsics, distortion, image size and (with robot poses) ``T_camera_in_tcp``: the
+        refined ones when the hand-eye was refined, else OpenCV's.
     board : Board
     names : tuple[str, ...]
         The N images, as named in messages.
@@ -88,6 +101,10 @@ class Calibration:
     T_tcp_in_base : (N, 4, 4) or None
         The robot poses given.
     hand_eye : HandEye or None
+        The hand-eye and the board in the base frame (refined, when ``refinement`` is not None),
+        with each view's board against it.
+    refinement : Refinement or None
+        The joint refinement after OpenCV's solution (:mod:`.refine`), with where it started.
     rotation_spread : (3,) [rad] or None
         :func:`~.hand_eye.rotation_spread` of the used views' TCP poses.
     uncertainty : Uncertainty or None
@@ -105,6 +122,7 @@ class Calibration:
     obliquity: Array
     T_tcp_in_base: Array | None = None
     hand_eye: HandEye | None = None
+    refinement: Refinement | None = None
     rotation_spread: Array | None = None
     uncertainty: Uncertainty | None = None
     warnings: tuple[str, ...] = field(default=())
@@ -133,10 +151,13 @@ class Calibration:
         if self.hand_eye is not None:
             report["hand_eye"] = {
                 "method": self.hand_eye.method,
+                "refined": self.hand_eye.refined,
                 "T_camera_in_tcp": self.hand_eye.T_camera_in_tcp.tolist(),
                 "T_board_in_base": self.hand_eye.T_board_in_base.tolist(),
                 "rotation_spread_deg": np.degrees(self.rotation_spread).tolist(),
             }
+        if self.refinement is not None:
+            report["refinement"] = _refinement_report(self.refinement)
         if self.uncertainty is not None:
             u = self.uncertainty
             report["bootstrap"] = {"n_samples": u.n_samples, "intrinsics_std": u.intrinsics}
@@ -148,14 +169,18 @@ class Calibration:
     def _image_rows(self) -> list[dict[str, Any]]:
         rows = []
         residual_mm = residual_deg = np.full(len(self.names), np.nan)
+        refined_rms = np.full(len(self.names), np.nan)
         if self.hand_eye is not None:
             residual_mm = self._per_image(self.hand_eye.translation_residual * 1e3)
             residual_deg = self._per_image(np.degrees(self.hand_eye.rotation_residual))
+        if self.refinement is not None:
+            refined_rms = self._per_image(self.refinement.view_rms)
         for i, name in enumerate(self.names):
             row: dict[str, Any] = {"name": name, "used": bool(self.used[i])}
             if name in self.rejected:
                 row["rejected"] = self.rejected[name]
-            values = {"rms_px": self.view_rms[i], "obliquity_deg": np.degrees(self.obliquity[i]),
+            values = {"rms_px": self.view_rms[i], "refined_rms_px": refined_rms[i],
+                      "obliquity_deg": np.degrees(self.obliquity[i]),
                       "board_residual_mm": residual_mm[i], "board_residual_deg": residual_deg[i]}  # fmt: skip
             row |= {key: float(value) for key, value in values.items() if np.isfinite(value)}
             rows.append(row)
@@ -190,6 +215,8 @@ def calibrate_camera(
     method: HandEyeMethod = "daniilidis",
     distortion: DistortionModel = "plumb_bob",
     max_obliquity: float = MAX_OBLIQUITY,
+    refine: bool = True,
+    tcp_noise: tuple[float, float] = TCP_NOISE,
     bootstrap: int = 100,
     random_state: int = 0,
 ) -> Calibration:
@@ -205,16 +232,20 @@ def calibrate_camera(
     method : OpenCV's hand-eye method
     distortion : the lens model (see :func:`~.intrinsics.calibrate_intrinsics`)
     max_obliquity : [rad] views that see the board more obliquely are rejected
-    bootstrap : resamples of the views for the uncertainty (0: none)
+    refine : with robot poses, refine OpenCV's intrinsics, distortion and hand-eye together by the
+        likelihood of the corners and the TCP poses (:func:`~.refine.refine_calibration`)
+    tcp_noise : ([m], [rad]) the reported TCP poses' noise per axis, for the refinement
+    bootstrap : resamples of the views for the uncertainty (0: none; of the refined result with ``refine``)
     random_state : seeds the resampling
 
     Raises
     ------
     CalibrationError
         Mismatched image and pose counts, a symmetric checkerboard with robot poses, too few
-        views where the board is found.
+        views where the board is found, a TCP noise that is not two positive numbers.
     """
     names = _names(names, len(detections))
+    tcp_noise = _checked_noise(tcp_noise)
     poses = _checked_poses(T_tcp_in_base, len(detections))
     if poses is not None:
         board.check_numbering()
@@ -226,10 +257,11 @@ def calibrate_camera(
     if used.sum() < ADVISED_VIEWS:
         notes.append(f"only {used.sum()} usable views; at least {ADVISED_VIEWS} are advised")
     result = Calibration(intrinsics.camera, board, names, detections, rejected, used, intrinsics, tilt)
+    settings = _Settings(method, distortion, refine, tcp_noise)
     if poses is not None:
-        result = _with_hand_eye(result, poses, method, notes)
+        result = _with_hand_eye(result, poses, settings, notes)
     if bootstrap > 0:
-        result = replace(result, uncertainty=_bootstrap(result, method, distortion, bootstrap, random_state))
+        result = replace(result, uncertainty=_bootstrap(result, settings, bootstrap, random_state))
     for note in notes:
         warnings.warn(f"calibration: {note}", stacklevel=2)
     return replace(result, warnings=tuple(notes))
@@ -282,7 +314,31 @@ def _without(dropped, used, intrinsics, detections, board, size, distortion, nam
     return used, calibrate_intrinsics(kept, board, size, distortion=distortion)
 
 
-def _with_hand_eye(result: Calibration, poses: Array, method: HandEyeMethod, notes: list[str]) -> Calibration:
+@dataclass(frozen=True)
+class _Settings:
+    """How the hand-eye is solved, for the result and each bootstrap resample alike."""
+
+    method: HandEyeMethod
+    distortion: DistortionModel
+    refine: bool
+    tcp_noise: tuple[float, float]
+
+    def solve(self, views: list[Detection], board: Board, intrinsics: Intrinsics, poses: Array):
+        """(hand-eye, refinement or None, camera) from the views' intrinsics and TCP poses."""
+        hand_eye = calibrate_hand_eye(poses, intrinsics.T_board_in_camera, method=self.method)
+        camera = replace(intrinsics.camera, T_camera_in_tcp=hand_eye.T_camera_in_tcp)
+        if not self.refine:
+            return hand_eye, None, camera
+        noise = intrinsics.rms / np.sqrt(2.0)  # per coordinate, from the free views' error
+        refined = refine_calibration(views, board, camera, poses, hand_eye.T_board_in_base, pixel_noise=noise,
+                                     tcp_noise=self.tcp_noise, distortion=self.distortion)  # fmt: skip
+        X = refined.camera.T_camera_in_tcp
+        hand_eye = hand_eye_with_residuals(X, refined.T_board_in_base, poses, refined.T_board_in_camera,
+                                           method=self.method, refined=True)  # fmt: skip
+        return hand_eye, refined, refined.camera
+
+
+def _with_hand_eye(result: Calibration, poses: Array, settings: _Settings, notes: list[str]) -> Calibration:
     used_poses = poses[result.used]
     spread = rotation_spread(used_poses)
     degenerate = spread[1] < MIN_ROTATION_SPREAD
@@ -294,19 +350,65 @@ def _with_hand_eye(result: Calibration, poses: Array, method: HandEyeMethod, not
     )
     if spread[1] < REFUSED_ROTATION_SPREAD:
         raise CalibrationError(f"calibration: {advice}")
+    views = [result.detections[i] for i in np.flatnonzero(result.used)]
     try:
-        hand_eye = calibrate_hand_eye(used_poses, result.intrinsics.T_board_in_camera, method=method)
+        hand_eye, refined, camera = settings.solve(views, result.board, result.intrinsics, used_poses)
     except CalibrationError as error:
         if degenerate:
             raise CalibrationError(f"calibration: {advice}") from None
         raise error from None
     if degenerate:
         notes.append(advice)
-    camera = replace(result.camera, T_camera_in_tcp=hand_eye.T_camera_in_tcp)
-    return replace(result, camera=camera, T_tcp_in_base=poses, hand_eye=hand_eye, rotation_spread=spread)
+    if refined is not None:
+        notes.extend(_refinement_notes(refined))
+    return replace(result, camera=camera, T_tcp_in_base=poses, hand_eye=hand_eye, refinement=refined,
+                   rotation_spread=spread)  # fmt: skip
 
 
-def _bootstrap(result: Calibration, method: HandEyeMethod, distortion: DistortionModel, n: int, seed: int):
+def _refinement_notes(refined: Refinement) -> list[str]:
+    """What the user should know about a refinement: not converged, poses that disagree."""
+    notes = []
+    if not refined.converged:
+        notes.append(f"the refinement stopped after {refined.evaluations} evaluations before it converged")
+    position, rotation = refined.tcp_correction
+    if np.any(refined.tcp_correction > TCP_DISAGREEMENT * np.asarray(refined.tcp_noise)):
+        notes.append(
+            f"the views move the TCP poses by {position * 1e3:.2f} mm and {np.degrees(rotation):.3f} degrees "
+            f"RMS per axis, more than {TCP_DISAGREEMENT:g} times the noise given "
+            f"({refined.tcp_noise[0] * 1e3:g} mm, {np.degrees(refined.tcp_noise[1]):g} degrees): give the "
+            "robot's accuracy (--tcp-noise), or check that each pose is its image's"
+        )
+    return notes
+
+
+def _refinement_report(refined: Refinement) -> dict[str, Any]:
+    """The refinement's part of the report: where it started, where it ended, how it weighed."""
+    initial, final = refined.initial, refined.camera
+    change = initial.T_camera_in_tcp[:3, :3].T @ final.T_camera_in_tcp[:3, :3]
+    moved = final.T_camera_in_tcp[:3, 3] - initial.T_camera_in_tcp[:3, 3]
+    correction_mm, correction_deg = (
+        float(refined.tcp_correction[0] * 1e3),
+        float(np.degrees(refined.tcp_correction[1])),
+    )
+    return {
+        "rms_px_before": refined.rms_initial,
+        "rms_px": refined.rms,
+        "intrinsics_before": {k: getattr(initial, k) for k in ("fx", "fy", "cx", "cy")},
+        "intrinsics": {k: getattr(final, k) for k in ("fx", "fy", "cx", "cy")},
+        "distortion_before": None if initial.distortion is None else initial.distortion.tolist(),
+        "T_camera_in_tcp_before": initial.T_camera_in_tcp.tolist(),
+        "T_board_in_base_before": refined.T_board_in_base_initial.tolist(),
+        "hand_eye_change_deg": float(np.degrees(Rotation.from_matrix(change).magnitude())),
+        "hand_eye_change_mm": float(np.linalg.norm(moved) * 1e3),
+        "pixel_noise_px": refined.pixel_noise,
+        "tcp_noise": {"mm": refined.tcp_noise[0] * 1e3, "deg": float(np.degrees(refined.tcp_noise[1]))},
+        "tcp_correction_rms": {"mm": correction_mm, "deg": correction_deg},
+        "converged": refined.converged,
+        "evaluations": refined.evaluations,
+    }
+
+
+def _bootstrap(result: Calibration, settings: _Settings, n: int, seed: int):
     rng = np.random.default_rng(seed)
     views = [result.detections[i] for i in np.flatnonzero(result.used)]
     poses = None if result.T_tcp_in_base is None else result.T_tcp_in_base[result.used]
@@ -317,12 +419,15 @@ def _bootstrap(result: Calibration, method: HandEyeMethod, distortion: Distortio
         if len(np.unique(pick)) < max(MIN_VIEWS, MIN_POSES):
             continue
         try:
-            sample = calibrate_intrinsics([views[i] for i in pick], result.board, size, distortion=distortion)
+            picked = [views[i] for i in pick]
+            sample = calibrate_intrinsics(picked, result.board, size, distortion=settings.distortion)
+            camera = sample.camera
             if poses is not None:
-                X = calibrate_hand_eye(poses[pick], sample.T_board_in_camera, method=method).T_camera_in_tcp
+                camera = settings.solve(picked, result.board, sample, poses[pick])[2]
+                X = camera.T_camera_in_tcp
         except CalibrationError:
             continue
-        intrinsics.append(_intrinsic_vector(sample.camera))
+        intrinsics.append(_intrinsic_vector(camera))
         if poses is not None:
             error = X[:3, :3] @ result.camera.T_camera_in_tcp[:3, :3].T
             rotations.append(Rotation.from_matrix(error).as_rotvec())
@@ -376,6 +481,14 @@ def _checked_poses(T_tcp_in_base: ArrayLike | None, n: int) -> Array | None:
         return check_poses(poses, name="calibration: TCP poses")
     except ValueError as error:
         raise CalibrationError(str(error)) from None
+
+
+def _checked_noise(tcp_noise: Any) -> tuple[float, float]:
+    values = np.asarray(tcp_noise, dtype=np.float64) if np.ndim(tcp_noise) == 1 else np.zeros(0)
+    if values.shape != (2,) or not np.all(np.isfinite(values) & (values > 0.0)):
+        msg = f"calibration: TCP noise: expected two positive numbers ([m], [rad]), got {tcp_noise!r}"
+        raise CalibrationError(msg)
+    return float(values[0]), float(values[1])
 
 
 def _enough(mask: NDArray[np.bool_], names: tuple[str, ...], where: str) -> None:

@@ -51,6 +51,7 @@ class HandEye:
     rotation_residual : (N,) [rad] angle between each view's estimate of the board's pose and the mean
     translation_residual : (N,) [m] distance between each view's estimate of the board's origin and the mean
     method : the OpenCV method used
+    refined : whether it was refined by the reprojection error after it (:mod:`.refine`)
     """
 
     T_camera_in_tcp: Array
@@ -58,6 +59,7 @@ class HandEye:
     rotation_residual: Array
     translation_residual: Array
     method: HandEyeMethod
+    refined: bool = False
 
 
 def calibrate_hand_eye(
@@ -86,13 +88,23 @@ def calibrate_hand_eye(
     boards = T_tcp_in_base @ X @ T_board_in_camera
     rotations = Rotation.from_matrix(boards[:, :3, :3])
     Z = pose_from_rotation_translation(rotations.mean().as_matrix(), boards[:, :3, 3].mean(axis=0))
-    deviation = invert_pose(Z) @ boards
+    return hand_eye_with_residuals(X, Z, T_tcp_in_base, T_board_in_camera, method=method)
+
+
+def hand_eye_with_residuals(
+    X: Array, Z: Array, T_tcp_in_base: Array, T_board_in_camera: Array, *, method: HandEyeMethod,
+    refined: bool = False,
+) -> HandEye:  # fmt: skip
+    """The :class:`HandEye` of ``X = T_camera_in_tcp`` and ``Z = T_board_in_base`` (4, 4) [m], with
+    each view's board (``T_tcp_in_base[i] @ X @ T_board_in_camera[i]``, (N, 4, 4) [m]) against ``Z``."""
+    deviation = invert_pose(Z) @ T_tcp_in_base @ X @ T_board_in_camera
     return HandEye(
         T_camera_in_tcp=X,
         T_board_in_base=Z,
         rotation_residual=Rotation.from_matrix(deviation[:, :3, :3]).magnitude(),
         translation_residual=np.linalg.norm(deviation[:, :3, 3], axis=1),
         method=method,
+        refined=refined,
     )
 
 

@@ -62,6 +62,19 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="OpenCV's hand-eye method",
     )
     p.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="keep OpenCV's intrinsics and hand-eye (without it they are refined together by the "
+        "reprojection error of every corner, the TCP poses weighed by --tcp-noise)",
+    )
+    p.add_argument(
+        "--tcp-noise",
+        type=_tcp_noise,
+        default=(0.1, 0.01),
+        metavar="MM,DEG",
+        help="the robot's TCP pose noise per axis, for the refinement (default 0.1,0.01)",
+    )
+    p.add_argument(
         "--distortion",
         choices=_DISTORTIONS,
         default="plumb_bob",
@@ -101,6 +114,18 @@ def _squares(text: str) -> tuple[int, int]:
     return int(columns), int(rows)
 
 
+def _tcp_noise(text: str) -> tuple[float, float]:
+    position, sep, rotation = text.partition(",")
+    try:
+        values = (float(position), float(rotation)) if sep else ()
+    except ValueError:
+        values = ()
+    if len(values) != 2 or not all(0.0 < v < math.inf for v in values):
+        msg = f"expected MM,DEG (two positive numbers), e.g. 0.1,0.01, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return values
+
+
 def _run(args: argparse.Namespace) -> None:
     from ..calibration import Board, calibrate_camera, find_boards
     from ..calibration.inputs import read_images
@@ -125,6 +150,7 @@ def _run(args: argparse.Namespace) -> None:
     calibration = calibrate_camera(
         detections, board, size, T_tcp_in_base=poses, names=names, method=args.method,
         distortion=args.distortion, max_obliquity=math.radians(args.max_obliquity),
+        refine=not args.no_refine, tcp_noise=(args.tcp_noise[0] * 1e-3, math.radians(args.tcp_noise[1])),
         bootstrap=args.bootstrap, random_state=args.seed,
     )  # fmt: skip
     for name, reason in calibration.rejected.items():
@@ -186,7 +212,7 @@ def summary(calibration) -> list[str]:
         lines.append(
             f"T_camera_in_tcp: translation {_vector(X[:3, 3] * 1e3)}{_pm_vector(t_std)} mm, "
             f"rotation vector {_vector(rotation)}{_pm_vector(r_std, '.3f')} deg "
-            f"({calibration.hand_eye.method})"
+            f"({calibration.hand_eye.method}{', refined' if calibration.hand_eye.refined else ''})"
         )
         board = calibration.hand_eye
         lines.append(
@@ -194,7 +220,24 @@ def summary(calibration) -> list[str]:
             f"views agree to {np.sqrt(np.mean(board.translation_residual**2)) * 1e3:.2f} mm, "
             f"{np.degrees(np.sqrt(np.mean(board.rotation_residual**2))):.3f} deg rms"
         )
+    if calibration.refinement is not None:
+        lines.append(_refinement_line(calibration.refinement))
     return lines
+
+
+def _refinement_line(refined) -> str:
+    """Before and after the refinement: the error with the cameras placed by the robot, and how
+    far the hand-eye and the principal point moved."""
+    before, after = refined.initial, refined.camera
+    turn = before.T_camera_in_tcp[:3, :3].T @ after.T_camera_in_tcp[:3, :3]
+    moved = np.linalg.norm(after.T_camera_in_tcp[:3, 3] - before.T_camera_in_tcp[:3, 3]) * 1e3
+    position, rotation = refined.tcp_correction
+    return (
+        f"refined (cameras placed by the robot): {refined.rms_initial:.3f} -> {refined.rms:.3f} px rms; "
+        f"the hand-eye moved {np.degrees(np.linalg.norm(_rotation_vector(turn))):.3f} deg, {moved:.2f} mm, "
+        f"the principal point {math.hypot(after.cx - before.cx, after.cy - before.cy):.2f} px; TCP poses "
+        f"corrected by {position * 1e3:.3f} mm, {np.degrees(rotation):.4f} deg rms per axis"
+    )
 
 
 def _rotation_vector(T: np.ndarray) -> np.ndarray:

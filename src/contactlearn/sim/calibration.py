@@ -84,8 +84,12 @@ class SimCalibration:
     errors : dict[str, float]
         ``rms_px`` (reprojection), ``fx_px``, ``fy_px``, ``cx_px``, ``cy_px`` (calibrated minus
         true), ``lens_px`` (largest difference of the undistorted pixels over the image, the
-        scene's lens having none), ``hand_eye_rotation_deg``, ``hand_eye_translation_mm``, and
-        ``board_position_mm`` (the board's origin in the base frame).
+        scene's lens having none), ``hand_eye_rotation_deg``, ``hand_eye_translation_mm``,
+        ``centre_ray_deg`` (the angle between the calibrated and the true ray through the image's
+        true centre, in the TCP frame: the principal point's and the hand-eye rotation's errors
+        together), and
+        ``board_position_mm`` (the board's origin in the base frame); with a refinement, the
+        same of its start prefixed ``algebraic_``, and ``refined_rms_px``.
     """
 
     views: CalibrationViews
@@ -177,13 +181,16 @@ def _board_in_view(board: Board, camera: PinholeCamera, T_tcp_in_base: Array, T_
     return inside.all(axis=(1, 2))
 
 
-def simulate_calibration(env: SimEnv, *, bootstrap: int = 0, **options) -> SimCalibration:
+def simulate_calibration(
+    env: SimEnv, *, bootstrap: int = 0, refine: bool = True, **options
+) -> SimCalibration:
     """Record calibration views in ``env`` (``options``: see :func:`record_calibration_views`),
-    calibrate from the images and the reported poses, and compare with the truth."""
+    calibrate from the images and the reported poses (``refine``: see
+    :func:`~..calibration.calibrate_camera`), and compare with the truth."""
     views = record_calibration_views(env, **options)
     detections, size = find_boards(list(views.images), views.board)
     calibration = calibrate_camera(detections, views.board, size, T_tcp_in_base=views.T_tcp_reported,
-                                   bootstrap=bootstrap)  # fmt: skip
+                                   refine=refine, bootstrap=bootstrap)  # fmt: skip
     return SimCalibration(views, calibration, calibration_errors(calibration, views))
 
 
@@ -199,23 +206,46 @@ def calibrated_camera(env: SimEnv, camera: PinholeCamera, *, n_poses: int = 20, 
 
 
 def calibration_errors(calibration: Calibration, views: CalibrationViews) -> dict[str, float]:
-    """How far a calibration is from the scene's truth (see :class:`SimCalibration`)."""
-    found, truth = calibration.camera, views.camera
+    """How far a calibration is from the scene's truth (see :class:`SimCalibration`); with a
+    refinement, also where it started (OpenCV's intrinsics, the algebraic hand-eye), prefixed
+    ``algebraic_``, and the refined reprojection error ``refined_rms_px``."""
+    errors = {"rms_px": calibration.intrinsics.rms}
+    board = None if calibration.hand_eye is None else calibration.hand_eye.T_board_in_base
+    errors |= _camera_errors(calibration.camera, board, views)
+    refined = calibration.refinement
+    if refined is not None:
+        initial = _camera_errors(refined.initial, refined.T_board_in_base_initial, views)
+        errors |= {f"algebraic_{key}": value for key, value in initial.items()}
+        errors["refined_rms_px"] = refined.rms
+    return {key: float(value) for key, value in errors.items()}
+
+
+def _camera_errors(found: PinholeCamera, T_board_in_base: Array | None, views: CalibrationViews):
+    truth = views.camera
     u, v = np.meshgrid(np.linspace(0, truth.width - 1, 17), np.linspace(0, truth.height - 1, 13))
     pixels = np.stack([u, v], axis=-1)
     errors = {
-        "rms_px": calibration.intrinsics.rms,
         **{f"{k}_px": getattr(found, k) - getattr(truth, k) for k in ("fx", "fy", "cx", "cy")},
         "lens_px": float(np.abs(found.undistort(pixels) - truth.undistort(pixels)).max()),
     }
-    if calibration.hand_eye is not None:
+    if T_board_in_base is not None:
         X, X_true = found.T_camera_in_tcp, truth.T_camera_in_tcp
         turn = Rotation.from_matrix(X[:3, :3] @ X_true[:3, :3].T).magnitude()
         errors["hand_eye_rotation_deg"] = float(np.degrees(turn))
         errors["hand_eye_translation_mm"] = float(np.linalg.norm(X[:3, 3] - X_true[:3, 3]) * 1e3)
-        board = calibration.hand_eye.T_board_in_base[:3, 3] - views.T_board_in_base[:3, 3]
+        centre = np.array([[truth.cx, truth.cy]])  # the true optical axis
+        rays = [T[:3, :3] @ _rays(camera, centre) for T, camera in ((X, found), (X_true, truth))]
+        cosine = np.clip(np.sum(rays[0] * rays[1]), -1.0, 1.0)
+        errors["centre_ray_deg"] = float(np.degrees(np.arccos(cosine)))
+        board = T_board_in_base[:3, 3] - views.T_board_in_base[:3, 3]
         errors["board_position_mm"] = float(np.linalg.norm(board) * 1e3)
-    return {key: float(value) for key, value in errors.items()}
+    return errors
+
+
+def _rays(camera: PinholeCamera, pixels: Array) -> Array:
+    """(3, M) unit rays in the optical frame through (..., 2) [px] pixels."""
+    points = camera.lift(pixels, np.ones(pixels.shape[:-1])).reshape(-1, 3).T  # it undistorts them
+    return points / np.linalg.norm(points, axis=0)
 
 
 def corners_seen(views: CalibrationViews, i: int) -> Array:
