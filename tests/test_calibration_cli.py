@@ -78,6 +78,33 @@ def test_calibrate_writes_the_camera_report_and_figure(pictures, capsys, tmp_pat
     assert [row["name"] for row in data["images"]] == names and data["bootstrap"]["n_samples"] == 10
     assert all(row["rms_px"] < 0.3 for row in data["images"] if row["used"])
     assert plot.stat().st_size > 50_000
+    assert "(daniilidis, refined)" in stdout and "\nrefined (cameras placed by the robot): 0." in stdout
+    assert data["hand_eye"]["refined"] and data["refinement"]["converged"]
+
+
+def test_no_refine_keeps_opencvs_result_and_tcp_noise_is_checked(pictures, capsys, tmp_path):
+    names, folder = pictures
+    out, report = tmp_path / "camera.json", tmp_path / "report.json"
+    argv = [
+        "calibrate",
+        *names,
+        *BOARD_ARGS,
+        "--tcp-poses",
+        folder / "poses.csv",
+        "-o",
+        out,
+        "--bootstrap",
+        0,
+    ]
+    code, stdout, err = _run(capsys, *argv, "--no-refine", "--report", report)
+    assert code == 0, err
+    assert "(daniilidis)" in stdout and "refined" not in stdout
+    assert "refinement" not in json.loads(report.read_text())
+    code, stdout, err = _run(capsys, *argv, "--tcp-noise", "0.2,0.02")
+    assert code == 0 and "(daniilidis, refined)" in stdout, err
+    with pytest.raises(SystemExit) as exit_:
+        main([str(a) for a in argv] + ["--tcp-noise", "0.1"])
+    assert exit_.value.code == 2 and "expected MM,DEG (two positive numbers)" in capsys.readouterr().err
 
 
 def test_pose_files_in_csv_and_npz_give_the_same_poses(pictures):
