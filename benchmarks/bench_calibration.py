@@ -1,10 +1,11 @@
 """Benchmark: camera calibration in the simulator against the scene's truth.
 
 Run ``python benchmarks/bench_calibration.py [--seeds 8] [--first-seed 0] [--poses 20]
-[--no-refine] [--json]``. For each task's scene (drawn by seed) a wrist camera is carried through
-``--poses`` poses around the board on the work surface (0.1 mm / 0.01° of noise on the reported
-TCP poses), the rendered images are calibrated (intrinsics, distortion, Daniilidis hand-eye, then
-the joint refinement unless ``--no-refine``), and the result is compared with the true intrinsics
+[--no-refine] [--tcp-noise MM,DEG] [--json]``. For each task's scene (drawn by seed) a wrist
+camera is carried through ``--poses`` poses around the board on the work surface (0.1 mm /
+0.01° of noise on the reported TCP poses), the rendered images are calibrated (intrinsics,
+distortion, Daniilidis hand-eye, then the joint refinement unless ``--no-refine``, told the
+TCP noise ``--tcp-noise``), and the result is compared with the true intrinsics
 and ``T_camera_in_tcp``: after the refinement, and before it (OpenCV's intrinsics, the algebraic
 hand-eye, from the same images). Then a degenerate pose set (turns about one axis) per task must
 be refused or warned about. Needs the ``[sim]`` and ``[vision]`` extras.
@@ -31,10 +32,10 @@ SCENES = {"cable": CableSceneParams, "rake": RakeSceneParams}
 TARGETS = {"rms_px": 0.3, "hand_eye_rotation_deg": 0.1, "hand_eye_translation_mm": 1.0}
 
 
-def run(task: str, seed: int, poses: int, refine: bool) -> dict[str, float]:
+def run(task: str, seed: int, poses: int, refine: bool, tcp_noise: tuple[float, float]) -> dict[str, float]:
     env = make_env(task, SCENES[task].sample(seed), seed=seed)
     start = time.perf_counter()
-    result = simulate_calibration(env, n_poses=poses, seed=seed, refine=refine)
+    result = simulate_calibration(env, n_poses=poses, seed=seed, refine=refine, tcp_noise=tcp_noise)
     seconds = time.perf_counter() - start
     errors = result.errors
     for prefix in ("", "algebraic_"):
@@ -73,19 +74,23 @@ def main() -> None:
     parser.add_argument(
         "--no-refine", action="store_true", help="OpenCV's solution only (no joint refinement)"
     )
+    parser.add_argument("--tcp-noise", default="0.1,0.01", metavar="MM,DEG",
+                        help="the TCP noise the refinement is told (the robot's: 0.1,0.01)")  # fmt: skip
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     refine = not args.no_refine
-    report: dict[str, object] = {"poses": args.poses, "refine": refine}
+    mm, deg = (float(v) for v in args.tcp_noise.split(","))
+    tcp_noise = (mm * 1e-3, float(np.radians(deg)))
+    report: dict[str, object] = {"poses": args.poses, "refine": refine, "tcp_noise": [mm, deg]}
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     for task in SCENES:
-        rows = [run(task, seed, args.poses, refine) for seed in seeds]
+        rows = [run(task, seed, args.poses, refine, tcp_noise) for seed in seeds]
         report[task] = {"seeds": list(seeds), "runs": rows, "degenerate": degenerate(task, 100, args.poses)}
         if args.json:
             continue
         print(
             f"{task}: {args.poses} poses, seeds {seeds[0]}-{seeds[-1]}, "
-            + ("refined" if refine else "not refined")
+            + (f"refined (told {mm:g} mm, {deg:g} deg)" if refine else "not refined")
         )
         for seed, row in zip(seeds, rows, strict=True):
             rms = f"rms {row['rms_px']:.3f} px" + (

@@ -51,7 +51,7 @@ OUTLIER_FLOOR = 0.2
 ADVISED_VIEWS = 10
 #: TCP poses that the refinement corrects by more than this many times the robot's noise (RMS
 #: per axis) disagree with the views: the noise given is too small, or the poses are not the
-#: images'. At the right noise the corrections' RMS is below it (0.3-0.7 times, in the simulator).
+#: images'. At the right noise the corrections' RMS is 0.5-0.9 times it (32 runs in the simulator).
 TCP_DISAGREEMENT = 2.0
 
 

@@ -55,7 +55,8 @@ def _images_to_show(result: Calibration) -> list[int]:
 def _draw_image(ax, result: Calibration, image: NDArray, i: int) -> None:
     found = result.detections[i]
     j = int(np.count_nonzero(result.used[:i]))
-    T = result.intrinsics.T_board_in_camera[j]
+    poses = result.intrinsics if result.refinement is None else result.refinement  # alike the camera
+    T = poses.T_board_in_camera[j]
     projected, _ = result.camera.project(transform_points(T, result.board.corners[found.ids]))
     ax.imshow(image, cmap="gray", vmin=0, vmax=255)
     ax.plot(*found.pixels.T, "o", mfc="none", mec="tab:blue", ms=5, label="found")

@@ -24,7 +24,15 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from ..calibration import Board, Calibration, calibrate_camera, find_boards, perturb_poses, viewing_poses
+from ..calibration import (
+    TCP_NOISE,
+    Board,
+    Calibration,
+    calibrate_camera,
+    find_boards,
+    perturb_poses,
+    viewing_poses,
+)
 from ..camera import PinholeCamera
 from ..errors import CalibrationError
 from ..geometry import invert_pose, pose_from_rotation_translation, transform_points
@@ -182,15 +190,16 @@ def _board_in_view(board: Board, camera: PinholeCamera, T_tcp_in_base: Array, T_
 
 
 def simulate_calibration(
-    env: SimEnv, *, bootstrap: int = 0, refine: bool = True, **options
-) -> SimCalibration:
+    env: SimEnv, *, bootstrap: int = 0, refine: bool = True, tcp_noise: tuple[float, float] = TCP_NOISE,
+    **options,
+) -> SimCalibration:  # fmt: skip
     """Record calibration views in ``env`` (``options``: see :func:`record_calibration_views`),
-    calibrate from the images and the reported poses (``refine``: see
-    :func:`~..calibration.calibrate_camera`), and compare with the truth."""
+    calibrate from the images and the reported poses (``refine``, ``tcp_noise``: the noise the
+    calibration is told, see :func:`~..calibration.calibrate_camera`), and compare with the truth."""
     views = record_calibration_views(env, **options)
     detections, size = find_boards(list(views.images), views.board)
     calibration = calibrate_camera(detections, views.board, size, T_tcp_in_base=views.T_tcp_reported,
-                                   refine=refine, bootstrap=bootstrap)  # fmt: skip
+                                   refine=refine, tcp_noise=tcp_noise, bootstrap=bootstrap)  # fmt: skip
     return SimCalibration(views, calibration, calibration_errors(calibration, views))
 
 
