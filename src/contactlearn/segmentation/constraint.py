@@ -295,7 +295,8 @@ def _model_error(results: dict[int, _Result]) -> float:
     """[m] how far contacts scatter about their geometry in these demonstrations: the median of
     the constrained modes' robust rms distances from their constraints, for the plausible count
     that explains them best (0 if no count has a contact)."""
-    medians = [float(np.median(r.errors)) for r in results.values() if np.isfinite(r.score) and r.errors]
+    plausible = [r for r in results.values() if np.isfinite(r.score) and r.errors]
+    medians = [float(np.median(r.errors)) for r in plausible or [r for r in results.values() if r.errors]]
     return min(medians, default=0.0)
 
 
