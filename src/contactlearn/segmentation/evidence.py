@@ -153,7 +153,8 @@ def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], sha
     """Every constrained mode is seen for ``min_duration`` in every demonstration
     (:func:`observed_time`), touches the object (:func:`on_object`) and is explained by its
     constraint (over all the demonstrations), and no two neighbouring modes are one contact
-    (each one's constraint explaining the other's frames)."""
+    (each one's constraint explaining the other's frames), and a cable pivot after a cable pivot
+    is a wrap (:func:`_wraps`)."""
     masks = [[lab == mode for lab in labels] for mode in range(1, len(fits) + 1)]
     keypoints = task[0].keypoints
     if not all(on_object(fit.constraint, params, keypoints) for fit in fits for params in fit.params):
@@ -164,13 +165,43 @@ def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], sha
         for f, m in zip(task, mode, strict=True)
     ):
         return False
+    if any(_own_time(fits, k, masks[k][d], f, d) < f.min_duration
+           for k in range(len(fits)) for d, f in enumerate(task)):  # fmt: skip
+        return False
     if not all(_explained_share(fit, mask, task) >= share for fit, mask in zip(fits, masks, strict=True)):
+        return False
+    if not all(_wraps(before, after) for before, after in zip(fits, fits[1:])):
         return False
     return not any(
         min(_explained_share(fits[k], masks[k + 1], task), _explained_share(fits[k + 1], masks[k], task))
         >= share
         for k in range(len(fits) - 1)
     )
+
+
+def _own_time(fits: list[ModeFit], k: int, mask: Mask, frames: Frames, demo: int) -> float:
+    """[s] how long constrained mode ``k + 1`` is seen in demonstration ``demo`` where no
+    neighbouring contact's constraint explains its frames as well (holds there, removing as many
+    DOFs: a hinge about a line on the plane keeps the line on it): a contact must be the only
+    explanation of its frames for ``min_duration``, or a sphere through the end of the free
+    approach and the start of the real contact counts the contact's time as its own."""
+    own = mask.copy()
+    for j in (k - 1, k + 1):
+        if 0 <= j < len(fits) and fits[j].constraint.dof_removed >= fits[k].constraint.dof_removed:
+            own &= fits[j].distances[demo] > frames.tolerance
+    share = time_weights(frames.t, frames.max_gap) * float(np.median(np.diff(frames.t)))
+    return float(np.sum(share[own]))
+
+
+def _wraps(before: ModeFit, after: ModeFit) -> bool:
+    """Whether a contact after a contact is physically one: a cable taut to a pivot (``radius``)
+    that catches on a further pivot is shorter from then on, in every demonstration (a longer
+    one would be the cable unwrapping while it stays taut, which a demonstration of a task does
+    not show; a smooth free approach fitted a small sphere before the real one does)."""
+    if not before.constraint.type == after.constraint.type == "radius":
+        return True
+    return all(float(np.ravel(b["radius"])[0]) > float(np.ravel(a["radius"])[0])
+               for b, a in zip(before.params, after.params, strict=True))  # fmt: skip
 
 
 def _explained_share(fit: ModeFit, in_mode: list[Mask], task: list[Frames]) -> float:
