@@ -96,3 +96,54 @@ def test_a_contact_that_begins_before_its_label_is_shown():
     label = float(f.t[np.argmax(f.reference == 1)] - f.t[0])
     start, travel = geometric_start(f, 1)
     assert 1.9 <= label - start <= 2.6 and travel > 0.05  # the free path arrives on the sphere
+
+
+def _wrist_turn_before_contact(seed: int, radius: float = 0.06, seconds: float = 3.5) -> Demonstration:
+    """A cable take whose free approach ends with the hand turning about the wrist: the plug on
+    a sphere of ``radius`` [m] for its last ``seconds`` [s] of free space, a sphere it leaves
+    for the cable's larger one (0.28 m) where the contact begins."""
+    synthetic = cable_demo(seed=seed)
+    demo, rng = synthetic.demo, np.random.default_rng(seed)
+    free = np.flatnonzero(demo.labels == 0)
+    n_turn = int(seconds * 20.0)
+    contact_start = synthetic.poses[free[-1] + 1, :3, 3]
+    normal = contact_start - synthetic.truth[1]["center"]
+    normal /= np.linalg.norm(normal)
+    side = np.cross(normal, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    away = normal + 0.5 * np.cross(normal, side)  # the wrist off the cable's line
+    away /= np.linalg.norm(away)
+    angle = np.linspace(1.2, 0.0, n_turn)[:, None]  # [rad], arriving where the contact begins
+    turn = contact_start - radius * away + radius * (np.cos(angle) * away + np.sin(angle) * side)
+    wander = synthetic_free_path(turn[0], len(free) - n_turn, rng)
+    positions = np.vstack([wander, turn, synthetic.poses[free[-1] + 1 :, :3, 3]])
+    keypoints = positions[:, None, :] + rng.normal(scale=0.001, size=(len(positions), 1, 3))
+    return Demonstration(demo.t, keypoints, demo.labels, "synthetic-wrist-turn")
+
+
+def synthetic_free_path(end: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    from contactlearn.synthetic import _free_path
+
+    return _free_path(end + np.array([0.12, -0.08, 0.15]), end, count, rng)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_hand_turning_about_the_wrist_before_the_contact_is_free_space(seed):
+    """The last 3.5 s of the approach lie on a 6 cm sphere to the noise: a sphere before the
+    cable's larger one is not a wrap (a taut cable that catches on a pivot gets shorter), and
+    most of its time is the contact's own, so it is free space, whatever the penalty's scale."""
+    demo = _wrist_turn_before_contact(seed)
+    types, agreement = learned(demo)
+    assert types == ["free", "radius", "radius"] and agreement >= 0.9
+    f = candidates(demo)
+    low, high = f.right_scales(3)
+    assert low < 0.25 and high > 1.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_take_with_2_mm_scatter_everywhere_widens_the_tolerance(seed):
+    """2 mm of smooth scatter on the whole take makes every contact miss the 3 mm gate too often
+    to count: the model error is then estimated from all the counts' contacts, not none."""
+    demo = add_scatter(cable_demo(seed=seed).demo, 0.0025, seed=seed)
+    types, agreement = learned(demo)
+    assert types == ["free", "radius", "radius"] and agreement >= 0.9

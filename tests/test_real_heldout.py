@@ -44,10 +44,10 @@ def test_the_penalty_is_chosen_without_the_held_out_session(shared, leave_one_se
 
 
 def test_every_count_is_right_over_a_range_of_penalties(shared):
-    """0.71-1.14x measured (1.6x wide; the target of 4x is not met)."""
+    """Issue 9's target: at least 4x wide (0.24-1.13x measured, 4.8x)."""
     ranges = np.array([f.right_scales(len(EXPECTED[n])) for n, f in shared.items()])
     low, high = ranges[:, 0].max(), ranges[:, 1].min()
-    assert low < 1.0 < high and high / low > 1.5
+    assert low < 1.0 < high and high / low >= 4.0
 
 
 @pytest.fixture(scope="module")

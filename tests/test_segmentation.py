@@ -394,3 +394,44 @@ def test_closed_form_smallest_eigenvalue_matches_lapack():
     X = rng.normal(size=(500, 3, 3))
     A = np.concatenate([X @ X.transpose(0, 2, 1), [np.diag([1e-6, 1.0, 2.0]), 2.0 * np.eye(3)]])
     np.testing.assert_allclose(_smallest_eigenvalue(A), np.linalg.eigvalsh(A)[:, 0], atol=1e-12)
+
+
+def _two_contacts(first: str, second: str, first_everywhere: bool):
+    """Frames of 10 s at 20 Hz, contact 1 before 5 s and contact 2 after; contact 1's
+    constraint holds on every frame (``first_everywhere``) or only on its own."""
+    from contactlearn.constraints import get_constraint
+    from contactlearn.segmentation.evidence import Frames, ModeFit
+
+    t = np.arange(200) / 20.0
+    late = t >= 5.0
+    frames = Frames(t=t, poses=np.tile(np.eye(4), (200, 1, 1)), keypoints=None, evidence=np.ones(200), n_dof=6,
+                    pose_kind="pose", tolerance=0.003, min_duration=2.5, min_frames=10, max_gap=0.5)  # fmt: skip
+    near, far = np.zeros(200), np.full(200, 0.05)  # [m]
+    fits = [ModeFit(get_constraint(first), [{}], [near if first_everywhere else np.where(late, far, near)]),
+            ModeFit(get_constraint(second), [{}], [np.where(late, near, far)])]  # fmt: skip
+    return fits, [~late, late], frames
+
+
+def test_a_contact_is_seen_only_where_no_neighbour_explains_its_frames_as_well():
+    from contactlearn.segmentation.evidence import _own_time
+
+    fits, masks, frames = _two_contacts("line_on_plane", "line_on_plane", first_everywhere=True)
+    assert _own_time(fits, 1, masks[1], frames, 0) == 0.0  # the first plane holds there too
+    assert _own_time(fits, 0, masks[0], frames, 0) == pytest.approx(5.0, abs=0.06)
+    # a hinge about the plane's line keeps the line on the plane: the hinge's frames are its own
+    fits, masks, frames = _two_contacts("line_on_plane", "hinge", first_everywhere=True)
+    assert _own_time(fits, 1, masks[1], frames, 0) == pytest.approx(5.0, abs=0.06)
+
+
+def test_a_cable_pivot_after_a_cable_pivot_must_be_a_wrap():
+    from contactlearn.constraints import get_constraint
+    from contactlearn.segmentation.evidence import ModeFit, _wraps
+
+    radius = get_constraint("radius")
+
+    def fit(r):
+        return ModeFit(radius, [{"center": np.zeros(3), "radius": np.asarray(r)}], [np.zeros(1)])
+
+    assert _wraps(fit(0.28), fit(0.14))  # the cable caught on a further pivot: shorter
+    assert not _wraps(fit(0.06), fit(0.28))  # a small sphere before the cable's: no cable
+    assert _wraps(ModeFit(get_constraint("line_on_plane"), [{}], [np.zeros(1)]), fit(0.28))
