@@ -404,8 +404,9 @@ def _two_contacts(first: str, second: str, first_everywhere: bool):
 
     t = np.arange(200) / 20.0
     late = t >= 5.0
-    frames = Frames(t=t, poses=np.tile(np.eye(4), (200, 1, 1)), keypoints=None, evidence=np.ones(200), n_dof=6,
-                    pose_kind="pose", tolerance=0.003, min_duration=2.5, min_frames=10, max_gap=0.5)  # fmt: skip
+    frames = Frames(t=t, poses=np.tile(np.eye(4), (200, 1, 1)), keypoints=None, evidence=np.ones(200),
+                    n_dof=6, pose_kind="pose", tolerance=0.003, min_duration=2.5, min_frames=10,
+                    max_gap=0.5)  # fmt: skip
     near, far = np.zeros(200), np.full(200, 0.05)  # [m]
     fits = [ModeFit(get_constraint(first), [{}], [near if first_everywhere else np.where(late, far, near)]),
             ModeFit(get_constraint(second), [{}], [np.where(late, near, far)])]  # fmt: skip

@@ -170,7 +170,7 @@ def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], sha
         return False
     if not all(_explained_share(fit, mask, task) >= share for fit, mask in zip(fits, masks, strict=True)):
         return False
-    if not all(_wraps(before, after) for before, after in zip(fits, fits[1:])):
+    if not all(_wraps(before, after) for before, after in zip(fits, fits[1:], strict=False)):
         return False
     return not any(
         min(_explained_share(fits[k], masks[k + 1], task), _explained_share(fits[k + 1], masks[k], task))
