@@ -203,3 +203,84 @@ def test_tcp_poses_from_a_recordings_tf_at_each_images_stamp(pictures, capsys, t
     assert np.linalg.norm(X[:3, 3] - T_CAMERA_IN_TCP[:3, 3]) < 1e-3
     code, _, err = _run(capsys, "calibrate", *names[:3], *BOARD_ARGS, "--tcp-poses", bag, "-o", out)
     assert code == 1 and "an image's file name is its ROS time in nanoseconds" in err
+
+
+def _board_frames_bag(tmp_path: Path, names: list[str], *, tf: bool = True) -> Path:
+    """A recording of the 12 views: the robot stands 0.4 s at each pose and moves on for 0.2 s to
+    the next (tf at 100 Hz); the camera streams PNG frames at 10 Hz, those while it moves showing
+    the next view (used, they would spoil the calibration)."""
+    from test_bags import T0, BagContent, S, bag_store, write_bag
+    from test_recordings import compressed_msg
+
+    store = bag_store("mcap")
+    poses = viewing_poses(BOARD, T_BOARD_IN_BASE, T_CAMERA_IN_TCP, n=12, seed=5)
+    pictures = [cv2.imread(name)[..., ::-1] for name in names]  # RGB
+    content = BagContent()
+    for i, T in enumerate(poses):
+        start, following = T0 + i * 6 * S // 10, (i + 1) % len(poses)
+        for k in range(60 if tf else 0):  # still for 0.4 s, then on towards the next pose
+            moved = pose_from_rotation_translation(
+                T[:3, :3], T[:3, 3] + max(k - 39, 0) / 20 * (poses[following][:3, 3] - T[:3, 3])
+            )
+            content.tf.append(
+                (start + k * S // 100, [(start + k * S // 100, "base", "tool0_controller", moved)])
+            )
+        for k in range(6):
+            stamp = start + k * S // 10 + S // 1000  # 1 ms after a tf message
+            picture = pictures[(i if k < 4 else following) % len(pictures)]
+            content.extra.append(
+                (
+                    stamp,
+                    "/cam/color",
+                    "sensor_msgs/msg/CompressedImage",
+                    compressed_msg(store, stamp, picture, "png"),
+                )
+            )
+    return write_bag(tmp_path / "frames", "mcap", content)
+
+
+def test_board_frames_from_a_recordings_image_topic_one_per_spell_standing_still(pictures, capsys, tmp_path):
+    names, _ = pictures
+    bag = _board_frames_bag(tmp_path, names)
+    out, report = tmp_path / "camera.json", tmp_path / "report.json"
+    argv = ["calibrate", bag, "--image-topic", "/cam/color", *BOARD_ARGS, "-o", out, "--report", report]
+    code, stdout, err = _run(capsys, *argv, "--bootstrap", 0)
+    assert code == 0, err
+    said = "/cam/color: 72 frames; 12 spells standing still, the middle frame of each used; 35 frames taken"
+    assert said in err  # each move's 3 frames, but the first, 1 ms into the recording, with nothing before it
+    camera = PinholeCamera.load(out)
+    X = camera.T_camera_in_tcp
+    assert np.degrees(Rotation.from_matrix(X[:3, :3] @ T_CAMERA_IN_TCP[:3, :3].T).magnitude()) < 0.1
+    assert np.linalg.norm(X[:3, 3] - T_CAMERA_IN_TCP[:3, 3]) < 1e-3 and abs(camera.fx - CAMERA.fx) < 1.0
+    rows = json.loads(report.read_text())["images"]
+    T0 = int(rows[0]["name"]) - 2 * 10**8 - 10**6  # the middle of 0.1, 0.2 and 0.3 s into each spell
+    assert [int(row["name"]) for row in rows] == [T0 + i * 6 * 10**8 + 2 * 10**8 + 10**6 for i in range(12)]
+    code, _, err = _run(capsys, *argv, "--every", 2, "--bootstrap", 0)
+    assert code == 0 and ": 36 frames; 12 spells standing still" in err
+
+
+def test_image_topic_bad_input_is_a_one_line_error_and_without_tf_the_intrinsics_alone(
+    pictures, capsys, tmp_path
+):
+    names, folder = pictures
+    bag = _board_frames_bag(tmp_path, names[:4], tf=False)
+    out = tmp_path / "camera.json"
+    cases = [
+        (
+            [bag, "--image-topic", "/cam/depth"],
+            r"topic /cam/depth \(sensor_msgs/Image or CompressedImage\) missing",
+        ),
+        ([bag, bag, "--image-topic", "/cam/color"], r"--image-topic: expected one recording, got 2 files$"),
+        ([bag, "--image-topic", "/cam/color", "--tcp-poses", folder / "poses.csv"], r"drop --tcp-poses$"),
+    ]
+    for argv, match in cases:
+        code, _, err = _run(capsys, "calibrate", *argv, *BOARD_ARGS, "-o", out, "--bootstrap", 0)
+        lines = err.strip().splitlines()
+        assert code == 1 and len(lines) == 1 and re.search(match, lines[0]), err
+    assert not out.exists()
+    argv = ["calibrate", bag, "--image-topic", "/cam/color", "--every", 6, *BOARD_ARGS, "-o", out]
+    code, stdout, err = _run(
+        capsys, *argv, "--bootstrap", 0
+    )  # no tf: the intrinsics alone, from every frame read
+    assert code == 0 and "/cam/color: 12 frames, all used (no /tf: no TCP poses)" in err, err
+    assert PinholeCamera.load(out).T_camera_in_tcp is None and "T_camera_in_tcp" not in stdout

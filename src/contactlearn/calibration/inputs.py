@@ -10,6 +10,9 @@ Pose files, one 4x4 ``T_tcp_in_base`` [m] per image, in the images' order:
   exported from a bag are named). The robot must stand still for its images: an image where
   the TCP moves by more than :data:`STILL_MOTION` within :data:`STILL_WINDOW` of its stamp is
   left out (motion blur, and a few ms between the image's and tf's clocks, would spoil it).
+
+The images themselves may come from a recording's image topic (:func:`read_board_frames_from_bag`),
+one frame per spell the robot stands still.
 """
 
 from __future__ import annotations
@@ -115,6 +118,61 @@ def read_tcp_poses_from_bag(
             motion = f"{moved[i, 0] * 1e3:.1f} mm, {np.degrees(moved[i, 1]):.2f} deg"
             left_out[str(image)] = f"the robot moves {motion} within {STILL_WINDOW * 1e3:.0f} ms of it"
     return at, left_out
+
+
+def read_board_frames_from_bag(
+    path: str | os.PathLike[str],
+    image_topic: str,
+    *,
+    base_frame: str = "base",
+    tcp_frame: str = "tool0_controller",
+    every: int = 1,
+) -> tuple[list[str], list[NDArray[np.uint8]], Array | None, str]:
+    """The board images of a recording's image topic: one frame per spell the robot stands still,
+    and the TCP pose at it from the recording's ``/tf``.
+
+    A frame is still when the TCP moves less than :data:`STILL_MOTION` within
+    :data:`STILL_WINDOW` of its stamp (:func:`read_tcp_poses_from_bag`); a spell is a run of
+    still frames whose TCP poses lie within :data:`STILL_MOTION` of its first one, and gives its
+    middle frame. Without ``/tf`` in the recording, every frame read is used (no poses).
+
+    Parameters
+    ----------
+    path : a ROS 1 ``.bag``, a ROS 2 bag folder or ``.db3``/``.mcap``
+    image_topic : ``sensor_msgs/Image`` or ``CompressedImage`` frames of the board
+    base_frame, tcp_frame : the tf frames of the robot base and the TCP
+    every : read every ``every``-th frame only (each 640 x 480 frame read takes 0.9 MB)
+
+    Returns
+    -------
+    names : the frames chosen, by stamp [ns]
+    images : (H, W, 3) uint8 each
+    T_tcp_in_base : (K, 4, 4) [m] at each, or None without ``/tf``
+    summary : how many frames were read, and how they were chosen (one line)
+    """
+    from ..vision.recordings import read_bag_images
+
+    recording = read_bag_images(path, image_topic=image_topic, depth_topic=None, info_topic=None,
+                                base_frame=base_frame, tcp_frame=tcp_frame, every=every)  # fmt: skip
+    names, read = list(recording.names), f"{path}: {image_topic}: {recording.n_frames} frames"
+    if recording.T_tcp_in_base is None:
+        return names, list(recording.rgb), None, f"{read}, all used (no /tf: no TCP poses)"
+    poses, left_out = read_tcp_poses_from_bag(path, names, base_frame=base_frame, tcp_frame=tcp_frame)
+    spells: list[list[int]] = []
+    for i, name in enumerate(names):
+        if name in left_out:
+            spells.append([])  # moving: the next still frame starts a spell
+        elif spells and spells[-1] and np.all(_motion(poses[[spells[-1][0]]], poses[[i]])[0] <= STILL_MOTION):
+            spells[-1].append(i)
+        else:
+            spells.append([i])
+    chosen = [spell[len(spell) // 2] for spell in spells if spell]
+    if not chosen:
+        msg = f"{read}; the robot stands still at none of them ({len(left_out)} taken while it moved)"
+        raise CalibrationError(msg)
+    summary = (f"{read}; {len(chosen)} spells standing still, the middle frame of each used; "
+               f"{len(left_out)} frames taken while the robot moved")  # fmt: skip
+    return [names[i] for i in chosen], [recording.rgb[i] for i in chosen], poses[chosen], summary
 
 
 def _stamp(path: str | os.PathLike[str], image: str | os.PathLike[str]) -> int:

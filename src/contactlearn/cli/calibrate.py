@@ -20,7 +20,25 @@ def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate", help="calibrate a camera and a wrist camera's hand-eye from images of a board"
     )
-    p.add_argument("images", nargs="+", metavar="IMAGE", help="images of the board (PNG, JPEG, ...)")
+    p.add_argument(
+        "images",
+        nargs="+",
+        metavar="IMAGE",
+        help="images of the board (PNG, JPEG, ...), or with --image-topic one recording",
+    )
+    p.add_argument(
+        "--image-topic",
+        metavar="TOPIC",
+        help="read the images from this topic of the recording given (sensor_msgs/Image or "
+        "CompressedImage): one frame per spell the robot stands still, the TCP poses from its /tf",
+    )
+    p.add_argument(
+        "--every",
+        type=_positive_count,
+        default=1,
+        metavar="N",
+        help="with --image-topic: read every N-th frame only (a 640 x 480 frame takes 0.9 MB)",
+    )
     board = p.add_argument_group("the board")
     board.add_argument(
         "--board", choices=("checkerboard", "charuco"), default="checkerboard", help="its kind"
@@ -126,6 +144,13 @@ def _tcp_noise(text: str) -> tuple[float, float]:
     return values
 
 
+def _positive_count(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        msg = f"expected a whole number >= 1, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return int(text)
+
+
 def _run(args: argparse.Namespace) -> None:
     from ..calibration import Board, calibrate_camera, find_boards
     from ..calibration.inputs import read_images
@@ -142,10 +167,13 @@ def _run(args: argparse.Namespace) -> None:
     output = output_file(args.output)
     report = None if args.report is None else output_file(args.report, flag="--report")
     plot = plot_file(args.plot, default_name="calibration.png")
-    names, poses = _poses(args)
-    if poses is not None:
-        board.check_numbering()  # before the search of every image
-    images = read_images(names)
+    if args.image_topic is not None:
+        names, images, poses = _frames(args, board)
+    else:
+        names, poses = _poses(args)
+        if poses is not None:
+            board.check_numbering()  # before the search of every image
+        images = read_images(names)
     detections, size = find_boards(images, board, names=names)
     calibration = calibrate_camera(
         detections, board, size, T_tcp_in_base=poses, names=names, method=args.method,
@@ -164,6 +192,29 @@ def _run(args: argparse.Namespace) -> None:
     calibration.camera.save(output)
     for line in summary(calibration):
         result(line)
+
+
+def _frames(args: argparse.Namespace, board) -> tuple[list[str], list[np.ndarray], np.ndarray | None]:
+    """The frames of ``--image-topic`` to use, and their TCP poses (None without /tf)."""
+    from ..calibration.inputs import read_board_frames_from_bag
+
+    if len(args.images) != 1:
+        raise ContactLearnError(f"--image-topic: expected one recording, got {len(args.images)} files")
+    if args.tcp_poses is not None:
+        raise ContactLearnError(
+            "--image-topic: the TCP poses come from the recording's own /tf; drop --tcp-poses"
+        )
+    names, images, poses, summary = read_board_frames_from_bag(
+        args.images[0],
+        args.image_topic,
+        base_frame=args.base_frame,
+        tcp_frame=args.tcp_frame,
+        every=args.every,
+    )
+    if poses is not None:
+        board.check_numbering()
+    say(summary)
+    return names, images, poses
 
 
 def _poses(args: argparse.Namespace) -> tuple[list[str], np.ndarray | None]:
