@@ -193,3 +193,20 @@ def test_chunked_normal_equations_equal_casadi_summing_all_frames_at_once(name, 
     for got, expected in zip(_NormalSums(cls, columns, weights, exact=exact)(theta),
                              whole(theta, columns, weights[None, :]), strict=True):  # fmt: skip
         np.testing.assert_allclose(got, np.asarray(expected), rtol=1e-11, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_line_on_plane_guess_stays_on_the_object_when_the_object_hardly_turns(seed):
+    """A rake sliding 4 s on a table turning by 0.3 degrees of noise only: the rows leave the
+    edge point undetermined, and least squares alone put it metres off on the noise."""
+    from contactlearn.constraints.base import on_object
+
+    rng = np.random.default_rng(seed)
+    keypoints = np.array([[0.15, 0.0, 0.0], [-0.15, 0.0, 0.0], [0.0, 0.2, 0.05]])  # [m] object frame
+    n = 80
+    rotations = Rotation.from_rotvec(rng.normal(scale=np.radians(0.3), size=(n, 3))).as_matrix()
+    positions = np.column_stack([np.linspace(0.4, 0.6, n), 0.1 * np.sin(np.linspace(0, 3, n)), np.zeros(n)])
+    poses = pose_from_rotation_translation(rotations, positions + rng.normal(scale=0.001, size=(n, 3)))
+    guess = get_constraint("line_on_plane").initial_guess(poses, keypoints)
+    assert on_object(get_constraint("line_on_plane"), guess, keypoints)
+    assert np.degrees(np.arccos(abs(guess["normal"][2]))) < 2.0

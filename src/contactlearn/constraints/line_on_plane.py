@@ -56,13 +56,14 @@ class LineOnPlane(Constraint):
         (keypoints and the origin) proposes a normal; the one with the smallest residual wins.
         """
         candidates = np.zeros((1, 3)) if keypoints is None else np.vstack([keypoints, [0, 0, 0]])
+        size = 0.1 if keypoints is None else max(float(np.linalg.norm(keypoints, axis=1).max()), 1e-3)
         best = None
         for q in candidates:
             track = np.einsum("nij,j->ni", poses[:, :3, :3], q) + poses[:, :3, 3]
             normal, _, _ = pca_plane(track)
             a = np.einsum("nji,j->ni", poses[:, :3, :3], normal)  # R_i^T n, object frame
             A = np.column_stack([a, -np.ones(len(a))])
-            sol, *_ = np.linalg.lstsq(A, -poses[:, :3, 3] @ normal, rcond=None)
+            sol = _edge_point(A, -poses[:, :3, 3] @ normal, q, track @ normal, size)
             rms = np.sqrt(np.mean((A @ sol + poses[:, :3, 3] @ normal) ** 2))
             if best is None or rms < best[0]:
                 direction = np.linalg.svd(a, full_matrices=False)[2][-1]
@@ -70,3 +71,17 @@ class LineOnPlane(Constraint):
         _, normal, offset, point, direction = best
         p0, p1 = axis_points(point, direction)
         return cls.canonical({"normal": normal, "offset": np.asarray(offset), "p0": p0, "p1": p1})
+
+
+def _edge_point(A: Array, b: Array, q: Array, heights: Array, size: float) -> Array:
+    """(4,) the edge point (3,) [object frame, m] and the plane offset [m] solving ``A x = b``,
+    with a prior that the point lies on the object: within ``size`` [m] of the tracked point
+    ``q`` whose track (heights (N,) [m] above the origin along the normal) spans the plane.
+    Where the object hardly turns the rows leave the point undetermined, and least squares
+    alone puts it metres away on the noise; the prior weighs a ``size`` away from ``q`` as much
+    as one frame off the plane by the track's own scatter about it."""
+    scatter = max(float(np.std(heights)), 1e-6)
+    weight = scatter / size
+    rows = np.vstack([A, np.column_stack([weight * np.eye(3), np.zeros(3)])])
+    target = np.concatenate([b, weight * q])
+    return np.linalg.lstsq(rows, target, rcond=None)[0]
