@@ -67,3 +67,25 @@ def test_held_out_table_normals_are_within_two_degrees(held_out_geometry_rows):
     session (tests/test_real_fit.py), the target is 2 deg (12 fits)."""
     normals = [r for r in held_out_geometry_rows if r.quantity == "table normal"]
     assert len(normals) == 12 and max(r.error for r in normals) < 2.0
+
+
+def test_copies_are_held_out_with_their_session():
+    from contactlearn.evaluation import copy_folds
+
+    folds = copy_folds(["plug_1", "plug_1 | 15 Hz", "rake_2 | 30 Hz"])
+    assert folds["plug"] == ("plug_1", "plug_1 | 15 Hz") and folds["rake_1-5"] == ("rake_2 | 30 Hz",)
+    assert folds["plug_less"] == ()
+
+
+def test_every_degraded_copy_of_a_threading_take_is_learned_right():
+    """The degradation benchmark's copies of plug_threading_1 (all 7 right at the default scale)."""
+    from contactlearn.evaluation import degraded_copies
+
+    path = shared_data_dir()
+    if path is None:
+        pytest.skip("real data (../shared/data) not present")
+    files, expected = degraded_copies(path, ["plug_threading_1"])
+    assert len(files) == len(expected) == 7
+    for key, f in files.items():
+        count = f.count_at(1.0)
+        assert f.types(count) == tuple(expected[key]), key

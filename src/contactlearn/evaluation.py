@@ -37,6 +37,7 @@ from .constraints.base import chi2_quantile
 from .constraints.fit import fit_constraint
 from .constraints.select import CANDIDATES, select_constraint
 from .demonstration import Demonstration, load_demo
+from .errors import ContactLearnError
 from .keypoints import KeypointPoses, poses_from_keypoints
 from .segmentation import ConstraintSegmenter, PoseTrack
 from .segmentation.boundaries import edge_of_run
@@ -200,6 +201,32 @@ def held_out(files: Mapping[str, FileCandidates], folds: Mapping[str, Sequence[s
             rows.append(HeldOut(name, fold, scale, count, len(expected[name]), f.types(count),
                                 tuple(expected[name]), f.agreement(count)))  # fmt: skip
     return rows
+
+
+def degraded_copies(data_dir: Path, names: Sequence[str] | None = None,
+                    **settings) -> tuple[dict[str, FileCandidates], dict[str, tuple[str, ...]]]:  # fmt: skip
+    """:func:`candidates` of every shared demonstration and each of its :func:`degradations`,
+    keyed ``"name"`` and ``"name | degradation"``, and each copy's expected modes (a copy that
+    cannot be segmented at all is left out: it is judged wrong by the caller)."""
+    files, expected = {}, {}
+    for name in EXPECTED if names is None else names:
+        demo = load_demo(data_dir / "demos" / f"{name}.csv")
+        copies = {name: demo} | {f"{name} | {kind}": degrade(demo)
+                                 for kind, degrade in degradations(EXPECTED[name]).items()}  # fmt: skip
+        for key, copy in copies.items():
+            expected[key] = EXPECTED[name]
+            try:
+                files[key] = candidates(copy, name=name, **settings)
+            except ContactLearnError:
+                continue
+    return files, expected
+
+
+def copy_folds(keys: Sequence[str],
+               sessions: Mapping[str, Sequence[str]] = SESSIONS) -> dict[str, tuple[str, ...]]:  # fmt: skip
+    """Leave-one-session-out folds over copies keyed ``"name"`` or ``"name | degradation"``."""
+    return {session: tuple(k for k in keys if k.split(" | ")[0] in names)
+            for session, names in sessions.items()}  # fmt: skip
 
 
 def recording_folds(names: Sequence[str]) -> dict[str, tuple[str, ...]]:
