@@ -141,6 +141,8 @@ def test_refining_the_poses_alone_keeps_the_intrinsics():
     assert (refined.camera.fx, refined.camera.cx) == (start.camera.fx, start.camera.cx)
     assert np.array_equal(refined.camera.distortion, start.camera.distortion) and not refined.intrinsics
     assert refined.rms < refined.rms_initial
+    with pytest.raises(CalibrationError, match=r"^calibration: refinement: expected positive noises"):
+        refine_calibration(used, CHECKERBOARD, start.camera, poses, board, pixel_noise=0.0)
 
 
 @pytest.mark.parametrize("noise", [(0.0, 1e-4), (1e-4,), (1e-4, np.inf), "0.1,0.01", (-1e-4, 1e-4)])

@@ -49,6 +49,8 @@ OUTLIER_FACTOR = 3.0
 OUTLIER_FLOOR = 0.2
 #: Fewer views than this get a warning (OpenCV's calibration guide asks for at least 10).
 ADVISED_VIEWS = 10
+#: The corners' noise the refinement assumes at least [px] (exact synthetic corners have none).
+PIXEL_NOISE_FLOOR = 1e-3
 #: TCP poses that the refinement corrects by more than this many times the robot's noise (RMS
 #: per axis) disagree with the views: the noise given is too small, or the poses are not the
 #: images'. At the right noise the corrections' RMS is 0.5-0.9 times it (32 runs in the simulator).
@@ -329,7 +331,7 @@ class _Settings:
         camera = replace(intrinsics.camera, T_camera_in_tcp=hand_eye.T_camera_in_tcp)
         if not self.refine:
             return hand_eye, None, camera
-        noise = intrinsics.rms / np.sqrt(2.0)  # per coordinate, from the free views' error
+        noise = max(intrinsics.rms / np.sqrt(2.0), PIXEL_NOISE_FLOOR)  # per coordinate, the free views' error
         refined = refine_calibration(views, board, camera, poses, hand_eye.T_board_in_base, pixel_noise=noise,
                                      tcp_noise=self.tcp_noise, distortion=self.distortion)  # fmt: skip
         X = refined.camera.T_camera_in_tcp

@@ -33,6 +33,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from ..camera import PinholeCamera, import_cv2
+from ..errors import CalibrationError
 from ..geometry import invert_pose, pose_from_rotation_translation
 from .board import Board, Detection
 from .intrinsics import DistortionModel
@@ -138,6 +139,9 @@ def refine_calibration(
     intrinsics : refine the intrinsics and distortion too (else only the poses)
     """
     cv2 = import_cv2("refining the hand-eye calibration")
+    if not (0.0 < pixel_noise < np.inf and all(0.0 < v < np.inf for v in tcp_noise)):
+        msg = f"calibration: refinement: expected positive noises, got {pixel_noise!r} px and {tcp_noise!r}"
+        raise CalibrationError(msg)
     free = FREE_COEFFICIENTS[distortion] if intrinsics else -1
     problem = _Problem(detections, board, camera, np.asarray(T_tcp_in_base), np.asarray(T_board_in_base),
                        free, pixel_noise, tcp_noise)  # fmt: skip
