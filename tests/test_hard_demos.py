@@ -147,3 +147,21 @@ def test_a_take_with_2_mm_scatter_everywhere_widens_the_tolerance(seed):
     demo = add_scatter(cable_demo(seed=seed).demo, 0.0025, seed=seed)
     types, agreement = learned(demo)
     assert types == ["free", "radius", "radius"] and agreement >= 0.9
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_unwrapping_cable_is_two_pivots_only_when_the_user_says_so(seed, tmp_path):
+    """A taut cable around a pivot whose next stage is a longer cable (0.14 m, then 0.28 m): by
+    default not a wrap, so one contact; ``--cable-unwraps`` allows it."""
+    import json
+
+    from contactlearn.cli import main
+    from contactlearn.demonstration import save_demo
+
+    demo = cable_demo(seed=seed, radii=(0.14, 0.28)).demo
+    assert [f.type for f in fit_task([demo]).fits] == ["free", "radius"]
+    assert [f.type for f in fit_task([demo], cable_wraps=False).fits] == ["free", "radius", "radius"]
+    save_demo(demo, tmp_path / "unwrap.csv")
+    model = tmp_path / "m.json"
+    assert main(["fit", str(tmp_path / "unwrap.csv"), "-o", str(model), "--cable-unwraps", "-q"]) == 0
+    assert len(json.loads(model.read_text())["modes"]) == 3

@@ -79,6 +79,7 @@ def fit_task(
     force_threshold: float | None = None,
     window: int | None = None,
     random_state: int = 0,
+    cable_wraps: bool = True,
 ) -> TaskFit:
     """Learn a task model from demonstrations of one task.
 
@@ -107,6 +108,10 @@ def fit_task(
         tension, 1.4 N / 6 with a surface contact, whose held force a 6 N threshold would miss).
     random_state : int
         Seed of the bootstrap (and of the GMM).
+    cable_wraps : bool
+        Segmentation: a cable pivot after a cable pivot must be a shorter cable (a wrap);
+        ``False`` for demonstrations that unwrap a taut cable
+        (:class:`~contactlearn.segmentation.ConstraintSegmenter`).
 
     Returns
     -------
@@ -131,7 +136,7 @@ def fit_task(
     if use_labels:
         results = _segmented_by_labels(demos, poses)
     else:
-        results = _segment_all(demos, poses, n_modes, method, random_state, max_deviation)
+        results = _segment_all(demos, poses, n_modes, method, random_state, max_deviation, cable_wraps)
     count = results[0].segmentation.n_modes
     if types is not None and len(types) != count:
         given = f"{len(types)} type" + ("s" if len(types) > 1 else "")
@@ -242,13 +247,15 @@ def _segment_all(
     method: Method,
     random_state: int,
     tolerance: float,
+    cable_wraps: bool = True,
 ) -> list[DemoResult]:
     """Segment the demonstrations together: one mode count, modes matched by order."""
     from .segmentation import PoseTrack, segment_tracks
 
     tracks = [PoseTrack(d.t[kp.kept], kp.poses, kp.pose_kind, kp.reference, d.source)
               for d, kp in zip(demos, poses, strict=True)]  # fmt: skip
-    settings = {"random_state": random_state} if method == "gmm" else {"tolerance": tolerance}
+    settings = ({"random_state": random_state} if method == "gmm"
+                else {"tolerance": tolerance, "cable_wraps": cable_wraps})  # fmt: skip
     segmentations = segment_tracks(tracks, method=method, n_modes=n_modes, **settings)
     return [DemoResult(d, kp, seg) for d, kp, seg in zip(demos, poses, segmentations, strict=True)]
 
@@ -337,12 +344,14 @@ def learn_segmentation(
     method: Method = "constraint",
     max_deviation: float = 0.003,
     random_state: int = 0,
+    cable_wraps: bool = True,
 ) -> DemoResult:
     """Poses and segmentation of one demonstration (what ``contactlearn segment`` runs).
 
     ``max_deviation`` [m] gates frames whose keypoints don't fit a rigid pose and is the
-    model error the segmentation tolerates, as in :func:`fit_task`.
+    model error the segmentation tolerates, and ``cable_wraps`` as in :func:`fit_task`.
     """
     _check_moves(demo, max_deviation)
     kp = poses_from_keypoints(demo.keypoints, max_deviation=max_deviation, source=demo.source)
-    return _segment_all([demo], [kp], _mode_count(modes, None), method, random_state, max_deviation)[0]
+    return _segment_all([demo], [kp], _mode_count(modes, None), method, random_state, max_deviation,
+                        cable_wraps)[0]  # fmt: skip

@@ -86,6 +86,7 @@ def _run_fit(args: argparse.Namespace) -> None:
         max_deviation=args.max_deviation / 1e3,
         force_threshold=args.force_threshold,
         window=args.window,
+        cable_wraps=not args.cable_unwraps,
     )
     for demo_result in fitted.demos:
         _report_drops(demo_result)
@@ -109,6 +110,12 @@ def add_method(p: argparse.ArgumentParser) -> None:
         default="constraint",
         help="segmentation: 'constraint' (modes from constraint fits) or 'gmm' (the paper's "
         "Gaussian mixture over time and pose)",
+    )
+    p.add_argument(
+        "--cable-unwraps",
+        action="store_true",
+        help="the demonstrations may unwrap a taut cable: a cable pivot after a cable pivot may be "
+        "a longer cable (by default it must be a wrap, a shorter one; constraint method)",
     )
 
 
@@ -216,7 +223,8 @@ def _run_segment(args: argparse.Namespace) -> None:
     plot = plot_file(args.plot, default_name="segmentation.png")
     demo = load_demo(args.demo, max_speed=args.max_speed)
     segmented = learn_segmentation(demo, modes=args.modes, method=args.method,
-                                   max_deviation=args.max_deviation / 1e3)  # fmt: skip
+                                   max_deviation=args.max_deviation / 1e3,
+                                   cable_wraps=not args.cable_unwraps)  # fmt: skip
     _report_drops(segmented)
     labels = segmented.labels_per_input_frame()
     rows = ["t,label", *(f"{t:.4f},{label}" for t, label in zip(segmented.t_input, labels, strict=True))]

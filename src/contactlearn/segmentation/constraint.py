@@ -80,6 +80,10 @@ class ConstraintSegmenter(Settings):
         (the evidence is measured on every frame and averaged over the frames each decided one
         stands for, so thinning does not change it); every frame then
         takes the label of the nearest decided one. This keeps the cost linear in the frames.
+    cable_wraps : bool
+        A cable pivot after a cable pivot (``radius`` after ``radius``) must be a shorter cable,
+        the cable caught on a further pivot; ``False`` for a task whose demonstrations unwrap a
+        taut cable.
 
     Attributes
     ----------
@@ -116,6 +120,7 @@ class ConstraintSegmenter(Settings):
         break_time: float = 0.2,
         max_gap: float = 0.5,
         max_frames: int = 4000,
+        cable_wraps: bool = True,
     ) -> None:
         self.n_modes = n_modes
         self.max_modes = max_modes
@@ -134,6 +139,7 @@ class ConstraintSegmenter(Settings):
         self.break_time = break_time
         self.max_gap = max_gap
         self.max_frames = max_frames
+        self.cable_wraps = cable_wraps
 
     def fit(self, X: PoseTrack | Sequence[PoseTrack], y: None = None) -> ConstraintSegmenter:
         """Segment the demonstrations of one task: one mode count for all of them.
@@ -277,7 +283,7 @@ class ConstraintSegmenter(Settings):
         penalty = sum(self.penalty * mode_penalty(self.min_duration, f.t, f.n_dof) for f in task)
         cost = sum(c[np.arange(len(lab)), lab].sum() for c, lab in zip(costs, labels, strict=True))
         score = cost + (n_modes - 1) * penalty
-        if not plausible(fits, labels, task, self.min_explained):
+        if not plausible(fits, labels, task, self.min_explained, cable_wraps=self.cable_wraps):
             score = np.inf
         errors = [_robust_rms(fit, [lab == m for lab in labels]) for m, fit in enumerate(fits, 1)]
         return _Result(float(score), labels, ["free"] + [fit.constraint.type for fit in fits], errors)

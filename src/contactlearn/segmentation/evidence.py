@@ -149,12 +149,13 @@ def _undescribed_dofs(constraint: type[Constraint], distances: Array, frames: Fr
     return frames.n_dof - constraint.dof_removed * explained
 
 
-def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], share: float) -> bool:
+def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], share: float, *,
+              cable_wraps: bool = True) -> bool:  # fmt: skip
     """Every constrained mode is seen for ``min_duration`` in every demonstration
     (:func:`observed_time`), touches the object (:func:`on_object`) and is explained by its
     constraint (over all the demonstrations), and no two neighbouring modes are one contact
-    (each one's constraint explaining the other's frames), and a cable pivot after a cable pivot
-    is a wrap (:func:`_wraps`)."""
+    (each one's constraint explaining the other's frames), and (``cable_wraps``) a cable pivot
+    after a cable pivot is a wrap (:func:`_wraps`)."""
     masks = [[lab == mode for lab in labels] for mode in range(1, len(fits) + 1)]
     keypoints = task[0].keypoints
     if not all(on_object(fit.constraint, params, keypoints) for fit in fits for params in fit.params):
@@ -170,7 +171,7 @@ def plausible(fits: list[ModeFit], labels: list[Labels], task: list[Frames], sha
         return False
     if not all(_explained_share(fit, mask, task) >= share for fit, mask in zip(fits, masks, strict=True)):
         return False
-    if not all(_wraps(before, after) for before, after in zip(fits, fits[1:], strict=False)):
+    if cable_wraps and not all(_wraps(before, after) for before, after in zip(fits, fits[1:], strict=False)):
         return False
     return not any(
         min(_explained_share(fits[k], masks[k + 1], task), _explained_share(fits[k + 1], masks[k], task))
