@@ -257,11 +257,12 @@ class _Problem:
         pixels = out[: 2 * len(points)]
         Ma = Ra.T @ X0[:3, :3].T  # d point / d W
         # X's correction: points = Ra.T (X0^-1 W - va)
-        pixels[:, 0:3] = _chain(G, np.einsum("ij,mjk,kl->mil", Ra.T, _skew(u), _left_jacobian(wa)))
+        pixels[:, 0:3] = _chain(G, Ra.T @ _skew(u) @ _left_jacobian(wa))
         pixels[:, 3:6] = _chain(G, np.broadcast_to(-Ra.T, (len(points), 3, 3)))
         # Z's correction: Q = Z0 (Rb p + vb)
-        dpdQ = np.einsum("ij,mkj,mkl->mil", Ma, Rcm, base_in_tcp[:, :3, :3])  # Ma Rc.T base_in_tcp
-        turn = -np.einsum("ij,jk,mkl,ln->min", Z0R, Rb, _skew(self.objects), _right_jacobian(wb))
+        to_W = Ma @ Rc.transpose(0, 2, 1)  # (N, 3, 3) d point / d y, per view
+        dpdQ = (to_W @ self.base_in_tcp[:, :3, :3])[self.view]
+        turn = -(Z0R @ Rb) @ _skew(self.objects) @ _right_jacobian(wb)
         pixels[:, 6:9] = _chain(G, dpdQ @ turn)
         pixels[:, 9:12] = _chain(G, dpdQ @ Z0R)
         if self.n_coefficients >= 0:
@@ -269,9 +270,9 @@ class _Problem:
             pixels[:, 16:g] = J[:, 10 : 10 + self.n_coefficients]
         # the TCP corrections: W = Rc.T (y - vc)
         jl = _left_jacobian(tcp[:, :3])[self.view]
-        rotation = np.einsum("ij,mkj,mkl,mln->min", Ma, Rcm, _skew(y - tcp[self.view, 3:]), jl)
+        rotation = to_W[self.view] @ _skew(y - tcp[self.view, 3:]) @ jl
         columns = np.repeat(g + 6 * self.view[:, None] + np.arange(6), 2, axis=0)  # (2 M, 6)
-        block = np.concatenate([_chain(G, rotation), _chain(G, -Ma @ Rcm.transpose(0, 2, 1))], axis=1)
+        block = np.concatenate([_chain(G, rotation), _chain(G, -to_W[self.view])], axis=1)
         pixels[np.arange(2 * len(points))[:, None], columns] = block
         pixels /= self.pixel_noise
         out[2 * len(points) :, g:] = np.diag(1.0 / self.tcp_scale)
@@ -341,7 +342,7 @@ def _left_jacobian(w: Array) -> Array:
 
 def _chain(G: Array, D: Array) -> Array:
     """(2 M, 3) ``G @ D`` per point, (M, 2, 3) by (M, 3, 3), rows stacked as the residuals'."""
-    return np.einsum("mij,mjk->mik", G, D).reshape(-1, D.shape[-1])
+    return (G @ D).reshape(-1, D.shape[-1])
 
 
 def _correction(p: Array) -> Array:
