@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from ..errors import ContactLearnError
-from ._common import count, output_file, plot_file, positive_number, result, say
+from ._common import count, output_file, plot_file, positive_count, positive_number, result, say
 
 _METHODS = ("daniilidis", "tsai", "park", "horaud", "andreff")
 _DISTORTIONS = ("plumb_bob", "plumb_bob_k3", "rational_polynomial", "none")
@@ -34,7 +34,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--every",
-        type=_positive_count,
+        type=positive_count,
         default=1,
         metavar="N",
         help="with --image-topic: read every N-th frame only (a 640 x 480 frame takes 0.9 MB)",
@@ -142,13 +142,6 @@ def _tcp_noise(text: str) -> tuple[float, float]:
         msg = f"expected MM,DEG (two positive numbers), e.g. 0.1,0.01, got {text!r}"
         raise argparse.ArgumentTypeError(msg)
     return values
-
-
-def _positive_count(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        msg = f"expected a whole number >= 1, got {text!r}"
-        raise argparse.ArgumentTypeError(msg)
-    return int(text)
 
 
 def _run(args: argparse.Namespace) -> None:

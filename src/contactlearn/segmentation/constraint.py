@@ -300,7 +300,8 @@ class _Result:
 def _model_error(results: dict[int, _Result]) -> float:
     """[m] how far contacts scatter about their geometry in these demonstrations: the median of
     the constrained modes' robust rms distances from their constraints, for the plausible count
-    that explains them best (0 if no count has a contact)."""
+    that explains them best, or for any count when none is plausible (scatter can make every
+    contact miss the gate too often); 0 if no count has a contact."""
     plausible = [r for r in results.values() if np.isfinite(r.score) and r.errors]
     medians = [float(np.median(r.errors)) for r in plausible or [r for r in results.values() if r.errors]]
     return min(medians, default=0.0)
